@@ -1,0 +1,41 @@
+# Set-up and the two commands of the README. Everything the project needs is
+# installed from here: the Python packages into .venv, the Rust crates by cargo.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.f8stall-installed
+
+.PHONY: all install run test test-rust test-python lint bench report report-quick
+
+all: run
+
+$(STAMP): pyproject.toml Cargo.toml $(wildcard crates/*/Cargo.toml)
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[baselines,dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+
+# The main job on defaults: the classical laws' protocol table.
+run: install
+	cargo run --release -p f8-plant --bin f8-protocol
+
+lint: install
+	cargo fmt --all -- --check
+	cargo clippy --workspace --all-targets -- -D warnings
+	$(VENV)/bin/ruff check python tests scripts
+	$(VENV)/bin/ruff format --check python tests scripts
+
+test-rust:
+	cargo test --workspace --release
+
+test-python: install
+	$(PY) -m pytest -q
+
+test: lint test-rust test-python
+
+bench:
+	cargo bench -p f8-plant

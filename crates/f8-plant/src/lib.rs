@@ -1,0 +1,25 @@
+//! The F-8 Crusader stall-recovery plant (Garrard and Jordan 1977; Roncero and
+//! Balakrishnan): dynamics, RK4 steps with exact sensitivities, the elevator, the
+//! classical controllers, the stall-recovery protocol and its envelope search.
+//!
+//! Pure Rust: the Python binding lives in its own crate.
+
+pub mod batch;
+pub mod controller;
+pub mod cost;
+pub mod elevator;
+pub mod envelope;
+pub mod lqr;
+pub mod model;
+pub mod plant;
+pub mod protocol;
+pub mod report;
+pub mod spec;
+
+pub use controller::{classical, Controller, GarrardJordan, Linear};
+pub use elevator::{Actuator, Elevator};
+pub use envelope::{envelope, Envelope, EnvelopeOptions};
+pub use model::Model;
+pub use plant::{Plant, PlantState, Sensitivities, StepOutput};
+pub use protocol::{run, run_from_alpha, simulate, Metrics, Recorder, STALL_ALPHA_DEG};
+pub use spec::{EnvSpec, SpecError};

@@ -1,0 +1,324 @@
+//! Environment specs: `envs/*.toml`, the one source of truth for the plant, the
+//! Gymnasium env and the trainer. Unknown keys are rejected and every bad value is
+//! named in the error.
+
+use std::fmt;
+use std::path::Path;
+
+use nalgebra::Vector3;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::elevator::{Actuator, Elevator};
+use crate::model::Model;
+use crate::plant::{Plant, PlantState};
+
+/// The specs shipped with the crate (and so inside the Python wheel).
+pub const BUILTIN_SPEC_SOURCES: [(&str, &str); 3] = [
+    ("F8Stall-v0", include_str!("../../../envs/F8Stall-v0.toml")),
+    ("F8StallFull-v0", include_str!("../../../envs/F8StallFull-v0.toml")),
+    ("F8StallLag-v0", include_str!("../../../envs/F8StallLag-v0.toml")),
+];
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SpecError(pub String);
+
+impl fmt::Display for SpecError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for SpecError {}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialState {
+    /// `[low, high]`, drawn uniformly.
+    pub alpha_deg: [f64; 2],
+    pub theta_deg: [f64; 2],
+    pub pitch_rate_deg_s: [f64; 2],
+}
+
+impl Default for InitialState {
+    fn default() -> Self {
+        InitialState {
+            alpha_deg: [10.0, 35.0],
+            theta_deg: [-5.0, 5.0],
+            pitch_rate_deg_s: [-5.0, 5.0],
+        }
+    }
+}
+
+/// Magnitudes past which the aircraft has departed: the episode ends.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Divergence {
+    pub alpha_deg: f64,
+    pub theta_deg: f64,
+    pub pitch_rate_deg_s: f64,
+}
+
+impl Default for Divergence {
+    fn default() -> Self {
+        Divergence {
+            alpha_deg: 60.0,
+            theta_deg: 90.0,
+            pitch_rate_deg_s: 200.0,
+        }
+    }
+}
+
+impl Divergence {
+    pub fn bounds_rad(&self) -> Vector3<f64> {
+        Vector3::new(
+            self.alpha_deg.to_radians(),
+            self.theta_deg.to_radians(),
+            self.pitch_rate_deg_s.to_radians(),
+        )
+    }
+
+    /// Past a bound, or not a number.
+    pub fn diverged(&self, state: &PlantState) -> bool {
+        let b = self.bounds_rad();
+        !(0..3).all(|i| state[i].abs() <= b[i])
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Recovery {
+    /// Recovered: |alpha|, |theta| (deg) and |q| (deg/s) all within this at the end.
+    pub tolerance_deg: f64,
+    /// Recovery time: from when on the state stays within this band.
+    pub band_deg: f64,
+}
+
+impl Default for Recovery {
+    fn default() -> Self {
+        Recovery {
+            tolerance_deg: 0.1,
+            band_deg: 1.0,
+        }
+    }
+}
+
+fn default_dt() -> f64 {
+    0.01
+}
+fn default_substeps() -> u32 {
+    1
+}
+fn default_horizon() -> f64 {
+    30.0
+}
+fn default_limit() -> f64 {
+    25.0
+}
+fn default_penalty() -> f64 {
+    100.0
+}
+fn default_actuator() -> Actuator {
+    Actuator::Ideal
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvSpec {
+    pub id: String,
+    #[serde(default)]
+    pub description: String,
+    #[serde(default)]
+    pub model: Model,
+    /// Control interval, s.
+    #[serde(default = "default_dt")]
+    pub dt_s: f64,
+    #[serde(default = "default_substeps")]
+    pub substeps: u32,
+    #[serde(default = "default_horizon")]
+    pub horizon_s: f64,
+    #[serde(default = "default_limit")]
+    pub elevator_limit_deg: f64,
+    /// Added to the cost (subtracted from the return) when the state diverges.
+    #[serde(default = "default_penalty")]
+    pub divergence_penalty: f64,
+    #[serde(default = "default_actuator")]
+    pub actuator: Actuator,
+    #[serde(default)]
+    pub initial_state: InitialState,
+    #[serde(default)]
+    pub divergence: Divergence,
+    #[serde(default)]
+    pub recovery: Recovery,
+}
+
+impl Default for EnvSpec {
+    fn default() -> Self {
+        EnvSpec::builtin("F8Stall-v0").expect("the paper's spec is built in")
+    }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), SpecError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(SpecError(format!("{key} = {v}: must be a positive finite number")))
+    }
+}
+
+fn range(key: &str, r: [f64; 2]) -> Result<(), SpecError> {
+    if r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] {
+        Ok(())
+    } else {
+        Err(SpecError(format!(
+            "{key} = [{}, {}]: must be [low, high] with finite low <= high",
+            r[0], r[1]
+        )))
+    }
+}
+
+impl EnvSpec {
+    pub fn from_toml_str(text: &str) -> Result<EnvSpec, SpecError> {
+        let spec: EnvSpec = toml::from_str(text).map_err(|e| SpecError(format!("malformed env spec: {e}")))?;
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    pub fn from_path(path: &Path) -> Result<EnvSpec, SpecError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SpecError(format!("cannot read env spec {}: {e}", path.display())))?;
+        EnvSpec::from_toml_str(&text).map_err(|e| SpecError(format!("{}: {}", path.display(), e.0)))
+    }
+
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).expect("a spec always serialises")
+    }
+
+    pub fn builtin(id: &str) -> Result<EnvSpec, SpecError> {
+        let (_, text) = BUILTIN_SPEC_SOURCES
+            .iter()
+            .find(|(name, _)| *name == id)
+            .ok_or_else(|| {
+                let ids: Vec<_> = BUILTIN_SPEC_SOURCES.iter().map(|(n, _)| *n).collect();
+                SpecError(format!("unknown env id {id:?}: built-in ids are {ids:?}"))
+            })?;
+        EnvSpec::from_toml_str(text)
+    }
+
+    pub fn builtin_all() -> Vec<EnvSpec> {
+        BUILTIN_SPEC_SOURCES
+            .iter()
+            .map(|(_, t)| EnvSpec::from_toml_str(t).expect("built-in specs are valid"))
+            .collect()
+    }
+
+    /// This spec with some top-level keys replaced (a JSON object, as the Python
+    /// keyword arguments arrive); the result goes through the same checks as a file.
+    pub fn with_overrides_json(&self, overrides: &str) -> Result<EnvSpec, SpecError> {
+        let patch: serde_json::Value =
+            serde_json::from_str(overrides).map_err(|e| SpecError(format!("malformed overrides: {e}")))?;
+        let serde_json::Value::Object(patch) = patch else {
+            return Err(SpecError("overrides must be a JSON object".into()));
+        };
+        let mut base = serde_json::to_value(self).expect("a spec always serialises");
+        let obj = base.as_object_mut().expect("a spec is an object");
+        for (k, v) in patch {
+            obj.insert(k, v);
+        }
+        let spec: EnvSpec = serde_json::from_value(base).map_err(|e| SpecError(format!("bad option: {e}")))?;
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    pub fn validate(&self) -> Result<(), SpecError> {
+        if self.id.trim().is_empty() {
+            return Err(SpecError("id = \"\": must name the env".into()));
+        }
+        positive("dt_s", self.dt_s)?;
+        positive("horizon_s", self.horizon_s)?;
+        if self.substeps == 0 {
+            return Err(SpecError("substeps = 0: must be at least 1".into()));
+        }
+        if self.horizon_s < self.dt_s {
+            return Err(SpecError(format!(
+                "horizon_s = {}: shorter than one control interval (dt_s = {})",
+                self.horizon_s, self.dt_s
+            )));
+        }
+        positive("elevator_limit_deg", self.elevator_limit_deg)?;
+        if self.elevator_limit_deg >= 90.0 {
+            return Err(SpecError(format!(
+                "elevator_limit_deg = {}: must be below 90",
+                self.elevator_limit_deg
+            )));
+        }
+        if !(self.divergence_penalty.is_finite() && self.divergence_penalty >= 0.0) {
+            return Err(SpecError(format!(
+                "divergence_penalty = {}: must be a finite number >= 0",
+                self.divergence_penalty
+            )));
+        }
+        if let Actuator::Lag {
+            tau_s,
+            rate_limit_deg_s,
+        } = self.actuator
+        {
+            positive("actuator.tau_s", tau_s)?;
+            if let Some(r) = rate_limit_deg_s {
+                positive("actuator.rate_limit_deg_s", r)?;
+            }
+        }
+        let s = &self.initial_state;
+        range("initial_state.alpha_deg", s.alpha_deg)?;
+        range("initial_state.theta_deg", s.theta_deg)?;
+        range("initial_state.pitch_rate_deg_s", s.pitch_rate_deg_s)?;
+        let d = &self.divergence;
+        positive("divergence.alpha_deg", d.alpha_deg)?;
+        positive("divergence.theta_deg", d.theta_deg)?;
+        positive("divergence.pitch_rate_deg_s", d.pitch_rate_deg_s)?;
+        for (key, r, bound) in [
+            ("initial_state.alpha_deg", s.alpha_deg, d.alpha_deg),
+            ("initial_state.theta_deg", s.theta_deg, d.theta_deg),
+            ("initial_state.pitch_rate_deg_s", s.pitch_rate_deg_s, d.pitch_rate_deg_s),
+        ] {
+            if r[0].abs() >= bound || r[1].abs() >= bound {
+                return Err(SpecError(format!(
+                    "{key} = [{}, {}]: reaches the divergence bound {bound}",
+                    r[0], r[1]
+                )));
+            }
+        }
+        positive("recovery.tolerance_deg", self.recovery.tolerance_deg)?;
+        positive("recovery.band_deg", self.recovery.band_deg)?;
+        Ok(())
+    }
+
+    pub fn elevator(&self) -> Elevator {
+        Elevator {
+            limit_rad: self.elevator_limit_deg.to_radians(),
+            actuator: self.actuator,
+        }
+    }
+
+    pub fn plant(&self) -> Plant {
+        Plant {
+            model: self.model,
+            elevator: self.elevator(),
+            dt_s: self.dt_s,
+            substeps: self.substeps,
+        }
+    }
+
+    /// Control intervals in the horizon.
+    pub fn max_episode_steps(&self) -> usize {
+        (self.horizon_s / self.dt_s).round() as usize
+    }
+
+    /// A draw from the initial-state distribution (elevator at neutral).
+    pub fn sample_initial_state<R: Rng + ?Sized>(&self, rng: &mut R) -> PlantState {
+        let s = &self.initial_state;
+        let mut draw = |r: [f64; 2]| (r[0] + (r[1] - r[0]) * rng.random::<f64>()).to_radians();
+        let x = Vector3::new(draw(s.alpha_deg), draw(s.theta_deg), draw(s.pitch_rate_deg_s));
+        self.plant().initial_state(x)
+    }
+}
