@@ -1,10 +1,10 @@
 //! Many independent plants stepped together, laid out as structure-of-arrays so
 //! that the loop over plants vectorises.
 
-use crate::cost::cost_rate;
 use crate::elevator::Elevator;
 use crate::model::Model;
-use crate::plant::{Plant, PlantState, AIRSPEED_M_S};
+use crate::plant::{Plant, PlantState};
+use crate::rk4::substep;
 
 /// N plants of one kind: `alpha[i], theta[i], pitch_rate[i], elevator[i]` are plant
 /// i's state (see `plant` for the elevator component).
@@ -22,14 +22,6 @@ pub struct Batch {
 pub struct BatchOutputs {
     pub cost: Vec<f64>,
     pub altitude_change_m: Vec<f64>,
-}
-
-#[derive(Clone, Copy)]
-struct Z {
-    a: f64,
-    t: f64,
-    q: f64,
-    e: f64,
 }
 
 impl Batch {
@@ -86,86 +78,55 @@ impl Batch {
         }
     }
 
+    /// The loop over plants is the innermost one (substeps outside it) and its body is
+    /// branch-free, so that it vectorises.
     fn step_kind<const FULL: bool, const LAG: bool, const QUAD: bool>(
         &mut self,
         commands_rad: &[f64],
-        out: Option<&mut BatchOutputs>,
+        mut out: Option<&mut BatchOutputs>,
     ) {
         let model = if FULL { Model::Full } else { Model::Affine };
         let elevator: Elevator = self.plant.elevator;
+        let lag = elevator.lag();
         let h = self.plant.dt_s / self.plant.substeps as f64;
-        let substeps = self.plant.substeps;
-        let ode = |z: Z, c: f64| -> Z {
-            let (a, t, q) = model.derivative_scalar(z.a, z.t, z.q, z.e);
-            let e = if LAG { elevator.rate(z.e, c).0 } else { 0.0 };
-            Z { a, t, q, e }
-        };
-        let axpy = |z: Z, k: Z, s: f64| Z {
-            a: z.a + s * k.a,
-            t: z.t + s * k.t,
-            q: z.q + s * k.q,
-            e: z.e + s * k.e,
-        };
-        let quad = |z: Z| {
-            (
-                cost_rate(z.a, z.t, z.q, z.e),
-                AIRSPEED_M_S * (z.t - z.a).sin(),
-            )
-        };
-        let (mut cost_out, mut alt_out) = match out {
-            Some(o) => (Some(&mut o.cost[..]), Some(&mut o.altitude_change_m[..])),
-            None => (None, None),
-        };
         let n = self.len();
+        let commands = &commands_rad[..n];
         let (alpha, theta, pitch_rate, elev) = (
             &mut self.alpha[..n],
             &mut self.theta[..n],
             &mut self.pitch_rate[..n],
             &mut self.elevator[..n],
         );
-        for i in 0..n {
-            let c = elevator.saturate(commands_rad[i]);
-            let mut z = Z {
-                a: alpha[i],
-                t: theta[i],
-                q: pitch_rate[i],
-                e: if LAG { elev[i] } else { c },
-            };
-            let (mut cost, mut alt) = (0.0, 0.0);
-            for _ in 0..substeps {
-                let k1 = ode(z, c);
-                let y2 = axpy(z, k1, 0.5 * h);
-                let k2 = ode(y2, c);
-                let y3 = axpy(z, k2, 0.5 * h);
-                let k3 = ode(y3, c);
-                let y4 = axpy(z, k3, h);
-                let k4 = ode(y4, c);
-                if QUAD {
-                    let (c1, h1) = quad(z);
-                    let (c2, h2) = quad(y2);
-                    let (c3, h3) = quad(y3);
-                    let (c4, h4) = quad(y4);
-                    cost += (c1 + 2.0 * (c2 + c3) + c4) * (h / 6.0);
-                    alt += (h1 + 2.0 * (h2 + h3) + h4) * (h / 6.0);
-                }
-                let w = h / 6.0;
-                z = Z {
-                    a: z.a + w * (k1.a + 2.0 * (k2.a + k3.a) + k4.a),
-                    t: z.t + w * (k1.t + 2.0 * (k2.t + k3.t) + k4.t),
-                    q: z.q + w * (k1.q + 2.0 * (k2.q + k3.q) + k4.q),
-                    e: z.e + w * (k1.e + 2.0 * (k2.e + k3.e) + k4.e),
-                };
+        if !LAG {
+            // The tail takes the command for the whole interval.
+            for (e, &command) in elev.iter_mut().zip(commands) {
+                *e = elevator.saturate(command);
             }
-            alpha[i] = z.a;
-            theta[i] = z.t;
-            pitch_rate[i] = z.q;
-            elev[i] = z.e;
-            if QUAD {
-                if let Some(co) = cost_out.as_deref_mut() {
-                    co[i] = cost;
+        }
+        if let Some(o) = out.as_deref_mut() {
+            o.cost[..n].fill(0.0);
+            o.altitude_change_m[..n].fill(0.0);
+        }
+        for _ in 0..self.plant.substeps {
+            match out.as_deref_mut() {
+                Some(o) if QUAD => {
+                    let (cost, altitude) = (&mut o.cost[..n], &mut o.altitude_change_m[..n]);
+                    for i in 0..n {
+                        let c = elevator.saturate(commands[i]);
+                        let z = [alpha[i], theta[i], pitch_rate[i], elev[i]];
+                        let s = substep::<LAG, true>(model, lag, z, c, h);
+                        [alpha[i], theta[i], pitch_rate[i], elev[i]] = s.z;
+                        cost[i] += s.cost;
+                        altitude[i] += s.altitude_m;
+                    }
                 }
-                if let Some(ao) = alt_out.as_deref_mut() {
-                    ao[i] = alt;
+                _ => {
+                    for i in 0..n {
+                        let c = elevator.saturate(commands[i]);
+                        let z = [alpha[i], theta[i], pitch_rate[i], elev[i]];
+                        let s = substep::<LAG, false>(model, lag, z, c, h);
+                        [alpha[i], theta[i], pitch_rate[i], elev[i]] = s.z;
+                    }
                 }
             }
         }

@@ -14,6 +14,7 @@ pub mod model;
 pub mod plant;
 pub mod protocol;
 pub mod report;
+mod rk4;
 pub mod spec;
 
 pub use controller::{classical, Controller, GarrardJordan, Linear};

@@ -41,22 +41,33 @@ impl Model {
 
     /// `(alpha_dot, theta_dot, pitch_rate_dot)` on scalars: the form the batch
     /// loops vectorise.
+    ///
+    /// The polynomials are grouped as balanced sums of short products rather than
+    /// written term by term: a single plant's RK4 step is a chain of four of these,
+    /// so their dependency depth, not their operation count, sets its speed.
     #[inline(always)]
     pub fn derivative_scalar(self, alpha: f64, theta: f64, q: f64, u: f64) -> (f64, f64, f64) {
         let a2 = alpha * alpha;
-        let a3 = a2 * alpha;
-        let mut alpha_dot = -0.877 * alpha + q - 0.215 * u - a2 * q - 0.088 * alpha * q
-            - 0.019 * theta * theta
-            + 0.47 * a2
-            + 3.846 * a3;
+        // -0.877 a + q - 0.215 u - a^2 q - 0.088 a q - 0.019 theta^2 + 0.47 a^2 + 3.846 a^3
+        let linear = (q - 0.877 * alpha) - (0.215 * u + (0.019 * theta) * theta);
+        let cubic = a2 * (0.47 + 3.846 * alpha) - q * (a2 + 0.088 * alpha);
+        // -4.208 a - 0.396 q - 20.967 u - 0.47 a^2 - 3.564 a^3
+        let q_linear = (-0.396 * q - 20.967 * u) - 4.208 * alpha;
+        let q_cubic = a2 * (0.47 + 3.564 * alpha);
         let theta_dot = q;
-        let mut q_dot = -4.208 * alpha - 0.396 * q - 20.967 * u - 0.47 * a2 - 3.564 * a3;
         if self == Model::Full {
+            // + 0.28 a^2 u + 0.47 a u^2 + 0.63 u^3 and + 6.265 a^2 u + 46 a u^2 + 61.4 u^3
             let u2 = u * u;
-            alpha_dot += 0.28 * a2 * u + 0.47 * alpha * u2 + 0.63 * u2 * u;
-            q_dot += 6.265 * a2 * u + 46.0 * alpha * u2 + 61.4 * u2 * u;
+            let alpha_u = (0.28 * a2) * u + u2 * (0.47 * alpha + 0.63 * u);
+            let q_u = (6.265 * a2) * u + u2 * (46.0 * alpha + 61.4 * u);
+            (
+                (linear + cubic) + alpha_u,
+                theta_dot,
+                (q_linear - q_cubic) + q_u,
+            )
+        } else {
+            (linear + cubic, theta_dot, q_linear - q_cubic)
         }
-        (alpha_dot, theta_dot, q_dot)
     }
 
     /// `xdot = f(x, u)`.

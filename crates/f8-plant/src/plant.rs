@@ -8,9 +8,9 @@
 
 use nalgebra::{Matrix4, SMatrix, Vector3, Vector4};
 
-use crate::cost::cost_rate;
 use crate::elevator::Elevator;
 use crate::model::Model;
+use crate::rk4::{self, Z};
 
 /// True airspeed at Mach 0.85, 30,000 ft (ISA: a = 303.2 m/s).
 pub const AIRSPEED_M_S: f64 = 257.7;
@@ -81,18 +81,12 @@ impl Plant {
         self.dt_s / self.substeps as f64
     }
 
-    /// `zdot` of the 4-state with the (saturated) command `c`.
-    #[inline(always)]
-    fn ode(&self, z: &PlantState, c: f64) -> PlantState {
-        let (a, t, q) = self.model.derivative_scalar(z[0], z[1], z[2], z[3]);
-        let (rate, _, _) = self.elevator.rate(z[3], c);
-        Vector4::new(a, t, q, rate)
-    }
-
     /// `(d zdot / dz, d zdot / dc)`.
     #[inline(always)]
-    fn ode_jacobian(&self, z: &PlantState, c: f64) -> (Matrix4<f64>, Vector4<f64>) {
-        let (dfdx, dfdu) = self.model.jacobians(&z.xyz(), z[3]);
+    fn ode_jacobian(&self, z: &Z, c: f64) -> (Matrix4<f64>, Vector4<f64>) {
+        let (dfdx, dfdu) = self
+            .model
+            .jacobians(&Vector3::new(z[0], z[1], z[2]), z[3]);
         let (_, drate_dpos, drate_dcmd) = self.elevator.rate(z[3], c);
         let mut j = Matrix4::zeros();
         j.fixed_view_mut::<3, 3>(0, 0).copy_from(&dfdx);
@@ -104,66 +98,56 @@ impl Plant {
     /// The state the integration starts from: with the ideal actuator the tail jumps to
     /// the command.
     #[inline(always)]
-    fn start(&self, state: &PlantState, c: f64) -> PlantState {
-        let mut z = *state;
-        if !self.elevator.has_lag() {
-            z[3] = c;
-        }
-        z
+    fn start<const LAG: bool>(state: &PlantState, c: f64) -> Z {
+        [state[0], state[1], state[2], if LAG { state[3] } else { c }]
     }
 
+    /// One control interval with the (saturated) command `c` held: the end state and,
+    /// with `QUAD`, the cost and altitude change.
     #[inline(always)]
-    fn quadratures(z: &PlantState) -> (f64, f64) {
-        (
-            cost_rate(z[0], z[1], z[2], z[3]),
-            AIRSPEED_M_S * (z[1] - z[0]).sin(),
-        )
+    fn interval<const LAG: bool, const QUAD: bool>(
+        &self,
+        state: &PlantState,
+        c: f64,
+    ) -> (Z, f64, f64) {
+        let h = self.h();
+        let lag = self.elevator.lag();
+        let mut z = Self::start::<LAG>(state, c);
+        let (mut cost, mut altitude) = (0.0, 0.0);
+        for _ in 0..self.substeps {
+            let s = rk4::substep::<LAG, QUAD>(self.model, lag, z, c, h);
+            z = s.z;
+            cost += s.cost;
+            altitude += s.altitude_m;
+        }
+        (z, cost, altitude)
     }
 
     /// The next state only: the fast path.
     #[inline]
     pub fn next_state(&self, state: &PlantState, command_rad: f64) -> PlantState {
         let c = self.elevator.saturate(command_rad);
-        let h = self.h();
-        let mut z = self.start(state, c);
-        for _ in 0..self.substeps {
-            let k1 = self.ode(&z, c);
-            let k2 = self.ode(&(z + k1 * (0.5 * h)), c);
-            let k3 = self.ode(&(z + k2 * (0.5 * h)), c);
-            let k4 = self.ode(&(z + k3 * h), c);
-            z += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
-        }
-        z
+        let (z, _, _) = if self.elevator.has_lag() {
+            self.interval::<true, false>(state, c)
+        } else {
+            self.interval::<false, false>(state, c)
+        };
+        PlantState::from(z)
     }
 
     /// The next state with the cost and altitude change over the interval, integrated
     /// by the same RK4 as the state.
     pub fn step(&self, state: &PlantState, command_rad: f64) -> StepOutput {
         let c = self.elevator.saturate(command_rad);
-        let h = self.h();
-        let mut z = self.start(state, c);
-        let (mut cost, mut altitude) = (0.0, 0.0);
-        for _ in 0..self.substeps {
-            let z2 = |k: &PlantState, s: f64| z + k * s;
-            let k1 = self.ode(&z, c);
-            let (c1, h1) = Self::quadratures(&z);
-            let y2 = z2(&k1, 0.5 * h);
-            let k2 = self.ode(&y2, c);
-            let (c2, h2) = Self::quadratures(&y2);
-            let y3 = z2(&k2, 0.5 * h);
-            let k3 = self.ode(&y3, c);
-            let (c3, h3) = Self::quadratures(&y3);
-            let y4 = z2(&k3, h);
-            let k4 = self.ode(&y4, c);
-            let (c4, h4) = Self::quadratures(&y4);
-            z += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
-            cost += (c1 + 2.0 * (c2 + c3) + c4) * (h / 6.0);
-            altitude += (h1 + 2.0 * (h2 + h3) + h4) * (h / 6.0);
-        }
+        let (z, cost, altitude_change_m) = if self.elevator.has_lag() {
+            self.interval::<true, true>(state, c)
+        } else {
+            self.interval::<false, true>(state, c)
+        };
         StepOutput {
-            state: z,
+            state: PlantState::from(z),
             cost,
-            altitude_change_m: altitude,
+            altitude_change_m,
         }
     }
 
@@ -177,37 +161,50 @@ impl Plant {
     ) -> (PlantState, Sensitivities) {
         let c = self.elevator.saturate(command_rad);
         let h = self.h();
-        let mut z = self.start(state, c);
+        let lag = self.elevator.lag();
+        let has_lag = self.elevator.has_lag();
+        let mut z = if has_lag {
+            Self::start::<true>(state, c)
+        } else {
+            Self::start::<false>(state, c)
+        };
         let mut t = Tangent::zeros();
-        if self.elevator.has_lag() {
+        if has_lag {
             t.fixed_view_mut::<4, 4>(0, 0).copy_from(&Matrix4::identity());
         } else {
+            // The tail takes the command: the old deflection does not matter.
             for i in 0..3 {
                 t[(i, i)] = 1.0;
             }
             t[(3, 4)] = 1.0;
         }
-        let stage = |y: &PlantState, ty: &Tangent| -> (PlantState, Tangent) {
+        let stage_tangent = |y: &Z, ty: &Tangent| -> Tangent {
             let (j, jc) = self.ode_jacobian(y, c);
             let mut tk = j * ty;
             for i in 0..4 {
                 tk[(i, 4)] += jc[i];
             }
-            (self.ode(y, c), tk)
+            tk
         };
         for _ in 0..self.substeps {
-            let (k1, t1) = stage(&z, &t);
-            let (k2, t2) = stage(&(z + k1 * (0.5 * h)), &(t + t1 * (0.5 * h)));
-            let (k3, t3) = stage(&(z + k2 * (0.5 * h)), &(t + t2 * (0.5 * h)));
-            let (k4, t4) = stage(&(z + k3 * h), &(t + t3 * h));
-            z += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+            let s = if has_lag {
+                rk4::substep::<true, false>(self.model, lag, z, c, h)
+            } else {
+                rk4::substep::<false, false>(self.model, lag, z, c, h)
+            };
+            let [y1, y2, y3, y4] = s.stages;
+            let t1 = stage_tangent(&y1, &t);
+            let t2 = stage_tangent(&y2, &(t + t1 * (0.5 * h)));
+            let t3 = stage_tangent(&y3, &(t + t2 * (0.5 * h)));
+            let t4 = stage_tangent(&y4, &(t + t3 * h));
             t += (t1 + (t2 + t3) * 2.0 + t4) * (h / 6.0);
+            z = s.z;
         }
         let sens = Sensitivities {
             dfdx: t.fixed_view::<4, 4>(0, 0).into_owned(),
             dfdu: t.column(4).into_owned(),
         };
-        (z, sens)
+        (PlantState::from(z), sens)
     }
 }
 

@@ -214,18 +214,54 @@ impl EnvSpec {
 
     /// This spec with some top-level keys replaced (a JSON object, as the Python
     /// keyword arguments arrive); the result goes through the same checks as a file.
+    /// A table other than `actuator` may be given in part (`{"recovery":
+    /// {"band_deg": 2}}` keeps the tolerance); `actuator` is replaced whole, since its
+    /// keys depend on its kind. Each key is checked on its own first, so that an error
+    /// names the option at fault.
     pub fn with_overrides_json(&self, overrides: &str) -> Result<EnvSpec, SpecError> {
-        let patch: serde_json::Value =
-            serde_json::from_str(overrides).map_err(|e| SpecError(format!("malformed overrides: {e}")))?;
+        let patch: serde_json::Value = serde_json::from_str(overrides)
+            .map_err(|e| SpecError(format!("malformed overrides: {e}")))?;
         let serde_json::Value::Object(patch) = patch else {
-            return Err(SpecError("overrides must be a JSON object".into()));
+            return Err(SpecError(format!(
+                "overrides must be a JSON object, got {patch}"
+            )));
         };
-        let mut base = serde_json::to_value(self).expect("a spec always serialises");
-        let obj = base.as_object_mut().expect("a spec is an object");
-        for (k, v) in patch {
-            obj.insert(k, v);
+        let base = serde_json::to_value(self).expect("a spec always serialises");
+        let known: Vec<String> = base
+            .as_object()
+            .expect("a spec is an object")
+            .keys()
+            .cloned()
+            .collect();
+        let apply = |spec: &mut serde_json::Value, key: &str, value: &serde_json::Value| {
+            let slot = &mut spec[key];
+            match (slot, value) {
+                (serde_json::Value::Object(table), serde_json::Value::Object(part))
+                    if key != "actuator" =>
+                {
+                    for (k, v) in part {
+                        table.insert(k.clone(), v.clone());
+                    }
+                }
+                (slot, _) => *slot = value.clone(),
+            }
+        };
+        let mut merged = base.clone();
+        for (key, value) in &patch {
+            if !known.contains(key) {
+                return Err(SpecError(format!(
+                    "unknown option {key:?}: the options are {known:?}"
+                )));
+            }
+            let mut alone = base.clone();
+            apply(&mut alone, key, value);
+            if let Err(e) = serde_json::from_value::<EnvSpec>(alone) {
+                return Err(SpecError(format!("option {key} = {value}: {e}")));
+            }
+            apply(&mut merged, key, value);
         }
-        let spec: EnvSpec = serde_json::from_value(base).map_err(|e| SpecError(format!("bad option: {e}")))?;
+        let spec: EnvSpec = serde_json::from_value(merged)
+            .map_err(|e| SpecError(format!("bad options {}: {e}", serde_json::Value::Object(patch))))?;
         spec.validate()?;
         Ok(spec)
     }
@@ -264,6 +300,15 @@ impl EnvSpec {
         } = self.actuator
         {
             positive("actuator.tau_s", tau_s)?;
+            // RK4 on udot = (c - u) / tau keeps u between its start and the command
+            // only for h <= 2.78 tau; beyond it the tail overshoots past the limit.
+            let h = self.dt_s / self.substeps as f64;
+            if tau_s < 0.5 * h {
+                return Err(SpecError(format!(
+                    "actuator.tau_s = {tau_s}: below half the integration step \
+                     (dt_s / substeps = {h}), where RK4 is unstable; raise substeps"
+                )));
+            }
             if let Some(r) = rate_limit_deg_s {
                 positive("actuator.rate_limit_deg_s", r)?;
             }

@@ -1,0 +1,246 @@
+//! The training configuration: TOML, unknown keys rejected, every value defaulted
+//! (`configs/ac-train.toml` lists them all with their meaning).
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::fit::{FitConfig, Optimizer};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NetworkConfig {
+    /// Hidden layer widths of the action network (the paper: 4, 4).
+    pub action_hidden: [usize; 2],
+    /// Hidden layer widths of the critic (the paper: 6, 6).
+    pub critic_hidden: [usize; 2],
+}
+
+impl Default for NetworkConfig {
+    fn default() -> Self {
+        NetworkConfig {
+            action_hidden: [4, 4],
+            critic_hidden: [6, 6],
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SamplingConfig {
+    /// Trajectories flown per cycle (and for the LQR pre-training).
+    pub trajectories: usize,
+    /// Initial alpha is drawn (stratified) from the spec's lower bound up to the larger
+    /// of the spec's upper bound and this, deg: the stall region up to the physical limit.
+    pub alpha0_max_deg: f64,
+    /// Continuation: initial alpha is drawn only up to the envelope of the policy so far
+    /// plus this, deg, so that the critic extrapolates only a little beyond the states
+    /// it was fitted on (0: always the full range).
+    pub envelope_margin_deg: f64,
+    /// Length of each training trajectory, s.
+    pub rollout_s: f64,
+    /// Every this many control intervals a visited state becomes a training state.
+    pub sample_every_steps: usize,
+    /// A trajectory is cut where |alpha| leaves this bound, deg: the action network
+    /// learns nothing from departed states.
+    pub domain_alpha_deg: f64,
+    /// A trajectory is recoverable (its states give critic targets) when it ends with
+    /// |alpha|, |theta| (deg) and |q| (deg/s) within this and never left the domain.
+    pub recovered_within_deg: f64,
+}
+
+impl Default for SamplingConfig {
+    fn default() -> Self {
+        SamplingConfig {
+            trajectories: 48,
+            alpha0_max_deg: 38.5,
+            envelope_margin_deg: 3.0,
+            rollout_s: 8.0,
+            sample_every_steps: 10,
+            domain_alpha_deg: 42.0,
+            recovered_within_deg: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DhpConfig {
+    /// Training cycles (action fit, then critic fit) at most.
+    pub cycles: usize,
+    /// Converged (training stops early) when the action targets are within this of the
+    /// held action network (RMS, deg) ...
+    pub action_tolerance_deg: f64,
+    /// ... and the critic targets within this of the held critic (RMS, relative).
+    pub critic_tolerance: f64,
+    /// beta of DHP(beta): 0 is the paper's one-step critic target, 1 the held policy's
+    /// exact costate along each trajectory (same fixed point, faster propagation).
+    pub trace_decay: f64,
+    /// Gauss-Newton iterations of the action target per state (x+ depends on u).
+    pub action_iterations: usize,
+    /// Beyond the elevator limit the action target is kept up to this multiple of it
+    /// (the policy clips; the sign past the limit is what carries the optimality).
+    pub target_overshoot: f64,
+    /// With the actuator lag: weight of the command in U, relative to R (the plant's
+    /// cost weighs the actual deflection, a state; this keeps the action target
+    /// well-posed).
+    pub lag_command_weight: f64,
+    /// With a rate-limited lag: action-target sensitivities of the lag without its rate
+    /// limit (the exact ones vanish while the rate limit binds).
+    pub lag_straight_through: bool,
+}
+
+impl Default for DhpConfig {
+    fn default() -> Self {
+        DhpConfig {
+            cycles: 20,
+            action_tolerance_deg: 0.02,
+            critic_tolerance: 2e-3,
+            trace_decay: 1.0,
+            action_iterations: 8,
+            target_overshoot: 1.5,
+            lag_command_weight: 1.0,
+            lag_straight_through: true,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProgressConfig {
+    /// Grid of the coarse envelope scan after every cycle, deg (0 turns it off, and with
+    /// it the continuation of sampling.envelope_margin_deg).
+    pub envelope_step_deg: f64,
+}
+
+impl Default for ProgressConfig {
+    fn default() -> Self {
+        ProgressConfig { envelope_step_deg: 0.25 }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    pub network: NetworkConfig,
+    pub sampling: SamplingConfig,
+    pub dhp: DhpConfig,
+    pub action_fit: FitConfig,
+    pub critic_fit: FitConfig,
+    pub progress: ProgressConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            network: NetworkConfig::default(),
+            sampling: SamplingConfig::default(),
+            dhp: DhpConfig::default(),
+            action_fit: FitConfig::default(),
+            critic_fit: FitConfig {
+                optimizer: Optimizer::LevenbergMarquardt,
+                ..FitConfig::default()
+            },
+            progress: ProgressConfig::default(),
+        }
+    }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), String> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("{key} = {v}: must be a positive finite number"))
+    }
+}
+
+fn at_least_one(key: &str, v: usize) -> Result<(), String> {
+    if v >= 1 {
+        Ok(())
+    } else {
+        Err(format!("{key} = {v}: must be at least 1"))
+    }
+}
+
+impl TrainConfig {
+    pub fn from_toml_str(text: &str) -> Result<TrainConfig, String> {
+        let c: TrainConfig = toml::from_str(text).map_err(|e| format!("malformed training config: {e}"))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    pub fn from_path(path: &Path) -> Result<TrainConfig, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read config {}: {e}", path.display()))?;
+        TrainConfig::from_toml_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        let n = &self.network;
+        for (key, h) in [("network.action_hidden", n.action_hidden), ("network.critic_hidden", n.critic_hidden)] {
+            if h.contains(&0) || h.iter().any(|&w| w > 256) {
+                return Err(format!("{key} = {h:?}: widths must be in 1..=256"));
+            }
+        }
+        let s = &self.sampling;
+        at_least_one("sampling.trajectories", s.trajectories)?;
+        at_least_one("sampling.sample_every_steps", s.sample_every_steps)?;
+        positive("sampling.rollout_s", s.rollout_s)?;
+        if !(s.envelope_margin_deg.is_finite() && s.envelope_margin_deg >= 0.0) {
+            return Err(format!(
+                "sampling.envelope_margin_deg = {}: must be >= 0 (0: always the full range)",
+                s.envelope_margin_deg
+            ));
+        }
+        positive("sampling.recovered_within_deg", s.recovered_within_deg)?;
+        if !(s.alpha0_max_deg.is_finite() && s.alpha0_max_deg > 0.0 && s.alpha0_max_deg < s.domain_alpha_deg) {
+            return Err(format!(
+                "sampling.alpha0_max_deg = {}: must be positive and below sampling.domain_alpha_deg = {}",
+                s.alpha0_max_deg, s.domain_alpha_deg
+            ));
+        }
+        positive("sampling.domain_alpha_deg", s.domain_alpha_deg)?;
+        let d = &self.dhp;
+        positive("dhp.action_tolerance_deg", d.action_tolerance_deg)?;
+        positive("dhp.critic_tolerance", d.critic_tolerance)?;
+        if !(0.0..=1.0).contains(&d.trace_decay) {
+            return Err(format!("dhp.trace_decay = {}: must be in [0, 1]", d.trace_decay));
+        }
+        at_least_one("dhp.action_iterations", d.action_iterations)?;
+        if !(d.target_overshoot.is_finite() && d.target_overshoot >= 1.0) {
+            return Err(format!("dhp.target_overshoot = {}: must be at least 1", d.target_overshoot));
+        }
+        positive("dhp.lag_command_weight", d.lag_command_weight)?;
+        self.action_fit.validate("action_fit")?;
+        self.critic_fit.validate("critic_fit")?;
+        let e = self.progress.envelope_step_deg;
+        if !(e.is_finite() && e >= 0.0) {
+            return Err(format!("progress.envelope_step_deg = {e}: must be >= 0 (0 turns the scan off)"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_documented_file_is_the_default() {
+        let text = include_str!("../../../configs/ac-train.toml");
+        assert_eq!(TrainConfig::from_toml_str(text).unwrap(), TrainConfig::default());
+    }
+
+    #[test]
+    fn bad_values_and_unknown_keys_are_named() {
+        let e = TrainConfig::from_toml_str("[dhp]\ntrace_decay = 1.5\n").unwrap_err();
+        assert!(e.contains("dhp.trace_decay = 1.5"), "{e}");
+        let e = TrainConfig::from_toml_str("[dhp]\ncycels = 3\n").unwrap_err();
+        assert!(e.contains("cycels"), "{e}");
+        let e = TrainConfig::from_toml_str("[network]\naction_hidden = [0, 4]\n").unwrap_err();
+        assert!(e.contains("network.action_hidden"), "{e}");
+        let e = TrainConfig::from_toml_str("[action_fit]\noptimizer = \"sgd\"\n").unwrap_err();
+        assert!(e.contains("sgd"), "{e}");
+        let e = TrainConfig::from_toml_str("[sampling]\nrollout_s = -1.0\n").unwrap_err();
+        assert!(e.contains("sampling.rollout_s = -1"), "{e}");
+    }
+}

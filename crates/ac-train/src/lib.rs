@@ -1,0 +1,27 @@
+//! The adaptive critic of Roncero and Balakrishnan (dual heuristic programming),
+//! trained natively on the `f8-plant` F-8 model.
+//!
+//! - [`net`]: the feed-forward networks with weight and input Jacobians;
+//! - [`fit`]: Levenberg-Marquardt and Adam fits;
+//! - [`dhp`]: the action and critic targets from the plant's exact step sensitivities;
+//! - [`train`]: LQR pre-training and the training cycle;
+//! - [`policy`]: the policy file and [`Policy`], an `f8_plant::Controller`.
+//!
+//! ```no_run
+//! use f8_plant::{protocol::run_from_alpha, Controller};
+//! let policy = ac_train::Policy::load("policy.json").unwrap();
+//! let metrics = run_from_alpha(policy.spec(), &policy, 35.0);
+//! # let _ = metrics;
+//! ```
+
+pub mod config;
+pub mod dhp;
+pub mod fit;
+pub mod laws;
+pub mod net;
+pub mod policy;
+pub mod train;
+
+pub use config::TrainConfig;
+pub use policy::{Policy, PolicyError, PolicyFile};
+pub use train::Trainer;

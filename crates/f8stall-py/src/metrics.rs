@@ -1,0 +1,45 @@
+//! The protocol metrics of `f8_plant::protocol::Metrics` as Python values.
+
+use f8_plant::Metrics;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// The keys the env's `info` and `run_protocol` carry, in this order.
+pub const METRIC_NAMES: [&str; 10] = [
+    "recovered",
+    "diverged",
+    "cost",
+    "recovery_time_s",
+    "peak_alpha_deg",
+    "time_above_stall_s",
+    "altitude_loss_m",
+    "peak_elevator_deg",
+    "time_at_elevator_limit_s",
+    "steps",
+];
+
+/// Adds the metrics to `dict` (`recovery_time_s` is None when the state does not end
+/// in the recovery band).
+pub fn add_metrics(dict: &Bound<'_, PyDict>, m: &Metrics) -> PyResult<()> {
+    let py = dict.py();
+    dict.set_item(pyo3::intern!(py, "recovered"), m.recovered)?;
+    dict.set_item(pyo3::intern!(py, "diverged"), m.diverged)?;
+    dict.set_item(pyo3::intern!(py, "cost"), m.cost)?;
+    dict.set_item(pyo3::intern!(py, "recovery_time_s"), m.recovery_time_s)?;
+    dict.set_item(pyo3::intern!(py, "peak_alpha_deg"), m.peak_alpha_deg)?;
+    dict.set_item(pyo3::intern!(py, "time_above_stall_s"), m.time_above_stall_s)?;
+    dict.set_item(pyo3::intern!(py, "altitude_loss_m"), m.altitude_loss_m)?;
+    dict.set_item(pyo3::intern!(py, "peak_elevator_deg"), m.peak_elevator_deg)?;
+    dict.set_item(
+        pyo3::intern!(py, "time_at_elevator_limit_s"),
+        m.time_at_elevator_limit_s,
+    )?;
+    dict.set_item(pyo3::intern!(py, "steps"), m.steps)?;
+    Ok(())
+}
+
+pub fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
+    let dict = PyDict::new(py);
+    add_metrics(&dict, m)?;
+    Ok(dict)
+}

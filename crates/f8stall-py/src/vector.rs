@@ -1,0 +1,431 @@
+//! `VectorCore`: N plants stepped in one call with the GIL released (split over the
+//! cores for large N), autoreset done here, the observations written straight into
+//! the numpy array returned.
+//!
+//! The plants step as `f8_plant::batch::Batch`es, bit for bit `Plant::step` per
+//! plant, and everything after the plant step is `EnvCore`'s own code
+//! (`StepRules::settle`), so sub-env i is bit for bit the single env given the same
+//! initial states and actions. The initial states are drawn in Python (from each
+//! sub-env's `np_random`, as the single env does) one episode ahead: `next_initial`
+//! is what a sub-env resets to next, and Python refills it whenever a step used it.
+
+use f8_plant::batch::{Batch, BatchOutputs};
+use f8_plant::{Metrics, PlantState, Recorder, StepOutput};
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::action;
+use crate::env::StepRules;
+use crate::metrics::METRIC_NAMES;
+use crate::spec::{plant_state, Spec};
+
+/// Sub-envs per thread below which one thread does the whole step.
+const MIN_CHUNK: usize = 1024;
+
+/// One sub-env's bookkeeping besides its plant state.
+#[derive(Debug, Clone)]
+struct Sub {
+    recorder: Recorder,
+    steps: usize,
+    /// NEXT_STEP mode: the sub-env ended at the last step and resets at this one.
+    pending_reset: bool,
+    next_initial: PlantState,
+}
+
+/// A contiguous run of sub-envs, stepped by one thread: their plants as an
+/// `f8_plant::batch::Batch` (bit for bit `Plant::step` per plant).
+#[derive(Debug, Clone)]
+struct Chunk {
+    batch: Batch,
+    start: Batch,
+    quad: BatchOutputs,
+    commands: Vec<f64>,
+    subs: Vec<Sub>,
+}
+
+#[pyclass(module = "f8stall._native")]
+pub struct VectorCore {
+    rules: StepRules,
+    n: usize,
+    chunk_len: usize,
+    max_steps: usize,
+    same_step: bool,
+    chunks: Vec<Chunk>,
+    actions: Vec<f64>,
+}
+
+/// Per-step outputs of one chunk, written with the GIL released.
+struct StepOut<'a> {
+    obs: &'a mut [f32],
+    reward: &'a mut [f64],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    elevator_deg: &'a mut [f64],
+    altitude_m: &'a mut [f64],
+    stepped: &'a mut [bool],
+    consumed: &'a mut [bool],
+}
+
+/// What ended this step: sub-env index, its metrics and its last observation.
+#[derive(Default)]
+struct Ended {
+    index: Vec<usize>,
+    metrics: Vec<Metrics>,
+    final_obs: Vec<[f32; 4]>,
+}
+
+impl Chunk {
+    fn reset_one(&mut self, rules: &StepRules, j: usize) {
+        let sub = &mut self.subs[j];
+        self.batch.set(j, &sub.next_initial);
+        sub.recorder = Recorder::new(&rules.spec, &sub.next_initial);
+        sub.steps = 0;
+        sub.pending_reset = false;
+    }
+
+    /// Step every sub-env of the chunk; `offset` is the index of its first.
+    fn run(
+        &mut self,
+        rules: &StepRules,
+        actions: &[f64],
+        max_steps: usize,
+        same_step: bool,
+        offset: usize,
+        out: StepOut<'_>,
+    ) -> Ended {
+        let d = rules.obs_dim;
+        for (c, &a) in self.commands.iter_mut().zip(actions) {
+            *c = rules.command(a);
+        }
+        self.start.clone_from(&self.batch);
+        self.batch.step_with_quadratures(&self.commands, &mut self.quad);
+        let mut ended = Ended::default();
+        for j in 0..self.subs.len() {
+            let obs = &mut out.obs[j * d..(j + 1) * d];
+            out.consumed[j] = false;
+            if self.subs[j].pending_reset {
+                self.reset_one(rules, j);
+                out.consumed[j] = true;
+                rules.observe(&self.batch.get(j), obs);
+                out.reward[j] = 0.0;
+                out.terminated[j] = false;
+                out.truncated[j] = false;
+                out.stepped[j] = false;
+                out.elevator_deg[j] = 0.0;
+                out.altitude_m[j] = 0.0;
+                continue;
+            }
+            let step = StepOutput {
+                state: self.batch.get(j),
+                cost: self.quad.cost[j],
+                altitude_change_m: self.quad.altitude_change_m[j],
+            };
+            let sub = &mut self.subs[j];
+            let t = rules.settle(&self.start.get(j), self.commands[j], step, &mut sub.recorder);
+            sub.steps += 1;
+            let truncated = !t.diverged && sub.steps >= max_steps;
+            rules.observe(&t.out.state, obs);
+            out.reward[j] = t.reward;
+            out.terminated[j] = t.diverged;
+            out.truncated[j] = truncated;
+            out.stepped[j] = true;
+            out.elevator_deg[j] = t.applied_rad.to_degrees();
+            out.altitude_m[j] = sub.recorder.altitude_m();
+            if t.diverged || truncated {
+                ended.index.push(offset + j);
+                ended.metrics.push(sub.recorder.finish());
+                if same_step {
+                    let mut last = [0f32; 4];
+                    last[..d].copy_from_slice(obs);
+                    ended.final_obs.push(last);
+                    self.reset_one(rules, j);
+                    out.consumed[j] = true;
+                    rules.observe(&self.batch.get(j), obs);
+                } else {
+                    sub.pending_reset = true;
+                }
+            }
+        }
+        ended
+    }
+}
+
+impl VectorCore {
+    fn locate(&self, i: usize) -> PyResult<(usize, usize)> {
+        if i >= self.n {
+            return Err(PyValueError::new_err(format!(
+                "sub-env {i} does not exist (num_envs = {})",
+                self.n
+            )));
+        }
+        Ok((i / self.chunk_len, i % self.chunk_len))
+    }
+
+    fn state(&self, i: usize) -> PlantState {
+        self.chunks[i / self.chunk_len].batch.get(i % self.chunk_len)
+    }
+
+    fn run(&mut self, out: StepOut<'_>) -> Ended {
+        let (rules, actions) = (&self.rules, &self.actions);
+        let (max_steps, same_step, chunk_len, d) =
+            (self.max_steps, self.same_step, self.chunk_len, rules.obs_dim);
+        let mut parts = Vec::with_capacity(self.chunks.len());
+        let mut rest = out;
+        for (k, chunk) in self.chunks.iter_mut().enumerate() {
+            let m = chunk.subs.len();
+            let (obs, obs_rest) = rest.obs.split_at_mut(m * d);
+            let (reward, reward_rest) = rest.reward.split_at_mut(m);
+            let (terminated, terminated_rest) = rest.terminated.split_at_mut(m);
+            let (truncated, truncated_rest) = rest.truncated.split_at_mut(m);
+            let (elevator_deg, elevator_rest) = rest.elevator_deg.split_at_mut(m);
+            let (altitude_m, altitude_rest) = rest.altitude_m.split_at_mut(m);
+            let (stepped, stepped_rest) = rest.stepped.split_at_mut(m);
+            let (consumed, consumed_rest) = rest.consumed.split_at_mut(m);
+            let part = StepOut {
+                obs,
+                reward,
+                terminated,
+                truncated,
+                elevator_deg,
+                altitude_m,
+                stepped,
+                consumed,
+            };
+            rest = StepOut {
+                obs: obs_rest,
+                reward: reward_rest,
+                terminated: terminated_rest,
+                truncated: truncated_rest,
+                elevator_deg: elevator_rest,
+                altitude_m: altitude_rest,
+                stepped: stepped_rest,
+                consumed: consumed_rest,
+            };
+            let offset = k * chunk_len;
+            parts.push((chunk, &actions[offset..offset + m], offset, part));
+        }
+        let run = |(chunk, a, offset, part): (&mut Chunk, &[f64], usize, StepOut<'_>)| {
+            chunk.run(rules, a, max_steps, same_step, offset, part)
+        };
+        let results: Vec<Ended> = if parts.len() == 1 {
+            parts.into_iter().map(run).collect()
+        } else {
+            std::thread::scope(|scope| {
+                let mut parts = parts.into_iter();
+                let first = parts.next().expect("two chunks or more");
+                let handles: Vec<_> = parts.map(|p| scope.spawn(move || run(p))).collect();
+                let mut results = vec![run(first)];
+                results.extend(handles.into_iter().map(|h| h.join().expect("a chunk step panicked")));
+                results
+            })
+        };
+        let mut ended = Ended::default();
+        for r in results {
+            ended.index.extend(r.index);
+            ended.metrics.extend(r.metrics);
+            ended.final_obs.extend(r.final_obs);
+        }
+        ended
+    }
+}
+
+fn scatter<'py, T: numpy::Element + Copy>(
+    py: Python<'py>,
+    n: usize,
+    fill: T,
+    index: &[usize],
+    values: impl Iterator<Item = T>,
+) -> Bound<'py, PyArray1<T>> {
+    let mut v = vec![fill; n];
+    for (&i, x) in index.iter().zip(values) {
+        v[i] = x;
+    }
+    PyArray1::from_vec(py, v)
+}
+
+/// The metrics of the sub-envs in `index`, as N-long arrays (recovery_time_s NaN
+/// where there is none).
+fn metrics_arrays<'py>(py: Python<'py>, n: usize, index: &[usize], m: &[Metrics]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let f = |g: fn(&Metrics) -> f64| scatter(py, n, 0.0, index, m.iter().map(g));
+    d.set_item(METRIC_NAMES[0], scatter(py, n, false, index, m.iter().map(|x| x.recovered)))?;
+    d.set_item(METRIC_NAMES[1], scatter(py, n, false, index, m.iter().map(|x| x.diverged)))?;
+    d.set_item(METRIC_NAMES[2], f(|x| x.cost))?;
+    d.set_item(METRIC_NAMES[3], f(|x| x.recovery_time_s.unwrap_or(f64::NAN)))?;
+    d.set_item(METRIC_NAMES[4], f(|x| x.peak_alpha_deg))?;
+    d.set_item(METRIC_NAMES[5], f(|x| x.time_above_stall_s))?;
+    d.set_item(METRIC_NAMES[6], f(|x| x.altitude_loss_m))?;
+    d.set_item(METRIC_NAMES[7], f(|x| x.peak_elevator_deg))?;
+    d.set_item(METRIC_NAMES[8], f(|x| x.time_at_elevator_limit_s))?;
+    d.set_item(
+        METRIC_NAMES[9],
+        scatter(py, n, 0i64, index, m.iter().map(|x| x.steps as i64)),
+    )?;
+    Ok(d)
+}
+
+#[pymethods]
+impl VectorCore {
+    /// `max_steps`: truncation (the smaller of gymnasium's max_episode_steps and the
+    /// spec's horizon); `same_step`: autoreset in the step that ends an episode
+    /// (else in the next one, gymnasium's default).
+    #[new]
+    fn new(spec: &Spec, num_envs: usize, max_steps: usize, same_step: bool) -> PyResult<VectorCore> {
+        if num_envs == 0 {
+            return Err(PyValueError::new_err("num_envs = 0: must be at least 1"));
+        }
+        if max_steps == 0 {
+            return Err(PyValueError::new_err("max_episode_steps = 0: must be at least 1"));
+        }
+        let rules = StepRules::new(&spec.inner);
+        let zero = PlantState::zeros();
+        let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+        let n_chunks = (num_envs / MIN_CHUNK).clamp(1, threads);
+        let chunk_len = num_envs.div_ceil(n_chunks);
+        let sub = Sub {
+            recorder: Recorder::new(&rules.spec, &zero),
+            steps: 0,
+            pending_reset: false,
+            next_initial: zero,
+        };
+        let chunks = (0..num_envs)
+            .step_by(chunk_len)
+            .map(|first| {
+                let m = chunk_len.min(num_envs - first);
+                let batch = Batch::new(rules.plant, m);
+                Chunk {
+                    start: batch.clone(),
+                    batch,
+                    quad: BatchOutputs::default(),
+                    commands: vec![0.0; m],
+                    subs: vec![sub.clone(); m],
+                }
+            })
+            .collect();
+        Ok(VectorCore {
+            rules,
+            n: num_envs,
+            chunk_len,
+            max_steps,
+            same_step,
+            chunks,
+            actions: vec![0.0; num_envs],
+        })
+    }
+
+    /// What sub-env `i` resets to next (validated as `reset` states are).
+    fn set_next_initial(&mut self, i: usize, state: Vec<f64>) -> PyResult<()> {
+        let (k, j) = self.locate(i)?;
+        self.chunks[k].subs[j].next_initial = plant_state(&self.rules.spec, &state)?;
+        Ok(())
+    }
+
+    /// Reset sub-env `i` to `state` now (read the observation with `observations`).
+    fn reset_env(&mut self, i: usize, state: Vec<f64>) -> PyResult<()> {
+        self.set_next_initial(i, state)?;
+        let (k, j) = self.locate(i)?;
+        self.chunks[k].reset_one(&self.rules, j);
+        Ok(())
+    }
+
+    /// The observations of every sub-env, (N, obs_dim) float32.
+    fn observations<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
+        let d = self.rules.obs_dim;
+        let obs = unsafe { PyArray2::<f32>::new(py, [self.n, d], false) };
+        // SAFETY: freshly allocated, C-contiguous, not yet shared.
+        let slice = unsafe { obs.as_slice_mut() }.expect("a new array is contiguous");
+        for i in 0..self.n {
+            self.rules.observe(&self.state(i), &mut slice[i * d..(i + 1) * d]);
+        }
+        obs
+    }
+
+    /// The plant states, (N, 4) float64.
+    fn states<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let rows: Vec<Vec<f64>> = (0..self.n).map(|i| self.state(i).as_slice().to_vec()).collect();
+        PyArray2::from_vec2(py, &rows).expect("rows of 4")
+    }
+
+    /// Step every sub-env. Returns `(obs, rewards, terminated, truncated,
+    /// elevator_deg, altitude_m, stepped, consumed, ended)` where `stepped` masks the
+    /// sub-envs that stepped (not reset) this call, `consumed` those whose
+    /// `next_initial` was used, and `ended` is None or `(mask, metrics, final_obs)`.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
+        action::batch(actions, &mut self.actions)?;
+        let (n, d) = (self.n, self.rules.obs_dim);
+        let obs = unsafe { PyArray2::<f32>::new(py, [n, d], false) };
+        let reward = unsafe { PyArray1::<f64>::new(py, [n], false) };
+        let terminated = unsafe { PyArray1::<bool>::new(py, [n], false) };
+        let truncated = unsafe { PyArray1::<bool>::new(py, [n], false) };
+        let elevator_deg = unsafe { PyArray1::<f64>::new(py, [n], false) };
+        let altitude_m = unsafe { PyArray1::<f64>::new(py, [n], false) };
+        let stepped = unsafe { PyArray1::<bool>::new(py, [n], false) };
+        let consumed = unsafe { PyArray1::<bool>::new(py, [n], false) };
+        let ended = {
+            // SAFETY: the arrays were just allocated here (C-contiguous, unshared) and
+            // every element is written by `run` before Python sees them.
+            let out = unsafe {
+                StepOut {
+                    obs: obs.as_slice_mut().expect("contiguous"),
+                    reward: reward.as_slice_mut().expect("contiguous"),
+                    terminated: terminated.as_slice_mut().expect("contiguous"),
+                    truncated: truncated.as_slice_mut().expect("contiguous"),
+                    elevator_deg: elevator_deg.as_slice_mut().expect("contiguous"),
+                    altitude_m: altitude_m.as_slice_mut().expect("contiguous"),
+                    stepped: stepped.as_slice_mut().expect("contiguous"),
+                    consumed: consumed.as_slice_mut().expect("contiguous"),
+                }
+            };
+            let this = &mut *self;
+            py.detach(move || this.run(out))
+        };
+        let ended_py: Py<PyAny> = if ended.index.is_empty() {
+            py.None()
+        } else {
+            let mask = scatter(py, n, false, &ended.index, ended.index.iter().map(|_| true));
+            let metrics = metrics_arrays(py, n, &ended.index, &ended.metrics)?;
+            let final_obs: Py<PyAny> = if self.same_step {
+                let rows: Vec<Vec<f32>> = ended.final_obs.iter().map(|o| o[..d].to_vec()).collect();
+                PyArray2::from_vec2(py, &rows).expect("rows of obs_dim").into_any().unbind()
+            } else {
+                py.None()
+            };
+            (mask, metrics, final_obs).into_pyobject(py)?.into_any().unbind()
+        };
+        (
+            obs,
+            reward,
+            terminated,
+            truncated,
+            elevator_deg,
+            altitude_m,
+            stepped,
+            consumed,
+            ended_py,
+        )
+            .into_pyobject(py)
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.n
+    }
+
+    #[getter]
+    fn max_steps(&self) -> usize {
+        self.max_steps
+    }
+
+    #[getter]
+    fn same_step(&self) -> bool {
+        self.same_step
+    }
+
+    #[getter]
+    fn obs_high<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, &self.rules.obs_high[..self.rules.obs_dim])
+    }
+}

@@ -1,0 +1,97 @@
+"""Keyword arguments of ``gymnasium.make`` -> an ``f8_plant`` env spec.
+
+Python only maps the friendly names (``dt``, ``actuator="lag"``, ``tau_s``) onto the
+spec's fields; the values are checked in Rust, by the same code that checks
+``envs/*.toml``.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from f8stall._native import Spec, builtin_spec_ids
+
+#: Keyword arguments accepted by the env constructors besides ``env_id`` and
+#: ``render_mode``. ``dt`` is the control interval in seconds (``dt_s`` in the spec).
+SPEC_KWARGS = (
+    "dt",
+    "model",
+    "substeps",
+    "horizon_s",
+    "elevator_limit_deg",
+    "divergence_penalty",
+    "actuator",
+    "tau_s",
+    "rate_limit_deg_s",
+    "initial_state",
+    "divergence",
+    "recovery",
+)
+
+_TABLES = ("initial_state", "divergence", "recovery")
+
+
+def make_spec(env_id: str, kwargs: dict[str, Any]) -> Spec:
+    """The built-in spec ``env_id`` with ``kwargs`` (see ``SPEC_KWARGS``) applied."""
+    if env_id not in builtin_spec_ids():
+        raise ValueError(f"unknown env_id {env_id!r}: built-in ids are {builtin_spec_ids()}")
+    unknown = sorted(set(kwargs) - set(SPEC_KWARGS))
+    if unknown:
+        raise TypeError(
+            f"unknown keyword argument(s) {unknown} for {env_id}: valid ones are "
+            f"{['env_id', 'render_mode', *SPEC_KWARGS]} (and gymnasium's max_episode_steps)"
+        )
+    spec = Spec.builtin(env_id)
+    if not kwargs:
+        return spec
+    base = json.loads(spec.to_json())
+    patch: dict[str, Any] = {}
+    for key in ("model", "substeps", "horizon_s", "elevator_limit_deg", "divergence_penalty"):
+        if key in kwargs:
+            patch[key] = kwargs[key]
+    if "dt" in kwargs:
+        patch["dt_s"] = kwargs["dt"]
+    for table in _TABLES:
+        if table in kwargs:
+            value = kwargs[table]
+            if not isinstance(value, dict):
+                raise ValueError(f"{table}={value!r}: must be a dict of its fields")
+            # A partial table keeps the spec's other fields.
+            patch[table] = {**base[table], **value}
+    actuator = _actuator(base["actuator"], kwargs)
+    if actuator is not None:
+        patch["actuator"] = actuator
+    try:
+        return spec.with_overrides(json.dumps(patch, allow_nan=True))
+    except ValueError as e:
+        raise ValueError(f"{env_id} with {kwargs}: {e}") from None
+    except TypeError as e:  # a value json cannot carry
+        raise ValueError(f"{env_id} with {kwargs}: {e}") from None
+
+
+def _actuator(base: dict[str, Any], kwargs: dict[str, Any]) -> dict[str, Any] | None:
+    lag_keys = {k: kwargs[k] for k in ("tau_s", "rate_limit_deg_s") if k in kwargs}
+    kind = kwargs.get("actuator")
+    if isinstance(kind, dict):
+        if lag_keys:
+            raise ValueError(
+                f"actuator={kind!r} together with {sorted(lag_keys)}: give the lag's "
+                "fields in one place"
+            )
+        return kind
+    if kind is None and not lag_keys:
+        return None
+    if kind is None:
+        kind = base["kind"]
+    if kind == "ideal":
+        if lag_keys:
+            raise ValueError(f"{sorted(lag_keys)} need actuator='lag' (the actuator is ideal)")
+        return {"kind": "ideal"}
+    if kind == "lag":
+        fields = {k: v for k, v in base.items() if k != "kind"} if base["kind"] == "lag" else {}
+        fields.update(lag_keys)
+        if "tau_s" not in fields:
+            raise ValueError("actuator='lag' needs tau_s (the lag's time constant, s)")
+        return {"kind": "lag", **fields}
+    raise ValueError(f"actuator={kind!r}: expected 'ideal', 'lag' or a dict with 'kind'")

@@ -1,0 +1,95 @@
+"""The classical controllers as stable-baselines3-style policies.
+
+``predict`` maps observations to actions in the env's units (the elevator command
+over its limit, clipped to [-1, 1]), one observation ``(3,)`` or a batch ``(n, 3)``
+(``4`` with the actuator lag), so ``stable_baselines3.common.evaluation.evaluate_policy``
+takes these objects. The law itself runs in Rust (``f8stall._native.NativeController``),
+and ``f8stall.run_protocol`` / ``f8stall.envelope`` fly it natively.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from f8stall._native import NativeController
+
+
+class NativePolicy:
+    """Any native controller (an ``f8_plant::Controller`` in Rust) as a policy.
+
+    ``elevator_limit_deg`` must be the env's: it converts the law's command (rad)
+    into the env's action units.
+    """
+
+    def __init__(self, controller: NativeController, elevator_limit_deg: float = 25.0):
+        if not (math.isfinite(elevator_limit_deg) and elevator_limit_deg > 0.0):
+            raise ValueError(
+                f"elevator_limit_deg={elevator_limit_deg!r}: must be a positive finite number"
+            )
+        self.native_controller = controller
+        self.elevator_limit_deg = float(elevator_limit_deg)
+        self._limit_rad = math.radians(self.elevator_limit_deg)
+
+    @property
+    def name(self) -> str:
+        return self.native_controller.name
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """``(action, state)``: action ``(1,)`` for one observation, ``(n, 1)`` for a
+        batch; ``state`` is passed through (the laws are memoryless)."""
+        obs = np.asarray(observation)
+        if obs.dtype not in (np.float32, np.float64):
+            obs = obs.astype(np.float64)
+        if obs.ndim == 1:
+            return self.native_controller.actions(obs[None, :], self._limit_rad)[0], state
+        if obs.ndim == 2:
+            return self.native_controller.actions(obs, self._limit_rad), state
+        raise ValueError(
+            f"observation has shape {obs.shape}: expected (3,), (4,) or a batch (n, 3|4)"
+        )
+
+    def command_rad(self, state: np.ndarray) -> float:
+        """The law's elevator command (rad, before saturation) at a plant state."""
+        return self.native_controller.command(np.asarray(state, dtype=np.float64).tolist())
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r}, elevator_limit_deg={self.elevator_limit_deg})"
+
+
+class LinearPolicy(NativePolicy):
+    """The paper's LQR law ``u = -K x`` (``u = -0.052559 alpha + 0.5 theta + 0.521044 q``)."""
+
+    def __init__(self, elevator_limit_deg: float = 25.0):
+        super().__init__(NativeController.linear(), elevator_limit_deg)
+
+
+class GarrardJordanPolicy(NativePolicy):
+    """Garrard and Jordan's power-series law of order 2 or 3."""
+
+    def __init__(self, order: int = 3, elevator_limit_deg: float = 25.0):
+        if order == 2:
+            controller = NativeController.second_order()
+        elif order == 3:
+            controller = NativeController.third_order()
+        else:
+            raise ValueError(f"order={order!r}: Garrard and Jordan's laws are of order 2 or 3")
+        self.order = order
+        super().__init__(controller, elevator_limit_deg)
+
+
+def classical_policies(elevator_limit_deg: float = 25.0) -> list[NativePolicy]:
+    """The paper's three laws, in its table's order: linear, 2nd and 3rd order."""
+    return [
+        LinearPolicy(elevator_limit_deg),
+        GarrardJordanPolicy(2, elevator_limit_deg),
+        GarrardJordanPolicy(3, elevator_limit_deg),
+    ]

@@ -1,0 +1,168 @@
+"""``F8StallSB3VecEnv``: the native vector env as a stable-baselines3 ``VecEnv``.
+
+stable-baselines3 keeps its own vector-env API (``step`` returns ``obs, rewards, dones,
+infos`` with a list of dicts, and an episode that ends is reset in the same step).
+This adapter runs ``F8StallVectorEnv`` in ``AutoresetMode.SAME_STEP`` and translates:
+when sub-env ``i`` ends, ``obs[i]`` is already the next episode's first observation,
+``infos[i]["terminal_observation"]`` the last one of the episode that ended and
+``infos[i]["TimeLimit.truncated"]`` is ``truncated and not terminated`` (what
+``DummyVecEnv`` reports, and what SB3's off-policy buffers and PPO's bootstrapping read).
+The protocol metrics of the episode (``recovered``, ``cost``, ...) come with them.
+
+```python
+from stable_baselines3 import PPO
+from f8stall.sb3 import F8StallSB3VecEnv
+
+venv = F8StallSB3VecEnv(num_envs=16, env_id="F8Stall-v0", max_episode_steps=1000)
+venv.seed(0)
+model = PPO("MlpPolicy", venv).learn(100_000)
+```
+
+Needs ``stable-baselines3`` (``pip install f8stall[baselines]``); the rest of the
+package does not import this module.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.vec_env.base_vec_env import (
+    VecEnv,
+    VecEnvIndices,
+    VecEnvObs,
+    VecEnvStepReturn,
+)
+
+from f8stall.vector import F8StallVectorEnv
+
+#: Keys of the vector env's batched info that are per step, the rest are per episode.
+_STEP_KEYS = ("elevator_deg", "altitude_m")
+
+
+class F8StallSB3VecEnv(VecEnv):
+    """``num_envs`` native F-8 plants behind stable-baselines3's ``VecEnv`` API.
+
+    Keyword arguments are those of ``F8StallVectorEnv`` (``env_id``,
+    ``max_episode_steps`` and the spec overrides of ``gymnasium.make``); the
+    autoreset mode is always SAME_STEP, the one SB3 expects. Seeds and reset options
+    go through ``seed()`` and ``set_options()`` as for any SB3 ``VecEnv``.
+    """
+
+    def __init__(self, num_envs: int = 1, env_id: str = "F8Stall-v0", **kwargs: Any):
+        if "autoreset_mode" in kwargs:
+            raise ValueError(
+                f"autoreset_mode={kwargs['autoreset_mode']!r}: F8StallSB3VecEnv always uses "
+                "SAME_STEP (stable-baselines3 resets an ended episode in the same step)"
+            )
+        self.vector_env = F8StallVectorEnv(
+            num_envs=num_envs, env_id=env_id, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs
+        )
+        self.env_id = env_id
+        self._actions: np.ndarray | None = None
+        super().__init__(
+            self.vector_env.num_envs,
+            self.vector_env.single_observation_space,
+            self.vector_env.single_action_space,
+        )
+
+    # -- reset / step --------------------------------------------------------------
+    def reset(self) -> VecEnvObs:
+        seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
+        if all(not o for o in self._options):
+            obs, _ = self.vector_env.reset(seed=seeds)
+        else:
+            # Options differ per sub-env: reset them one at a time through the mask.
+            if seeds is not None:
+                self.vector_env.reset(seed=seeds)
+            for i, options in enumerate(self._options):
+                mask = np.zeros(self.num_envs, dtype=np.bool_)
+                mask[i] = True
+                obs, _ = self.vector_env.reset(options={**options, "reset_mask": mask})
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        actions = np.asarray(actions, dtype=np.float32)
+        if actions.shape == (self.num_envs,):
+            actions = actions[:, None]
+        if actions.shape != (self.num_envs, 1):
+            raise ValueError(
+                f"actions of shape {actions.shape}: expected ({self.num_envs}, 1) or "
+                f"({self.num_envs},)"
+            )
+        self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async(): call step() instead")
+        actions, self._actions = self._actions, None
+        obs, rewards, terminated, truncated, info = self.vector_env.step(actions)
+        dones = terminated | truncated
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        for key in _STEP_KEYS:
+            if key in info:
+                for i in np.flatnonzero(info["_" + key]):
+                    infos[i][key] = float(info[key][i])
+        if dones.any():
+            final_info = info["final_info"]
+            for i in np.flatnonzero(dones):
+                episode = infos[i]
+                for key, value in final_info.items():
+                    if not key.startswith("_") and final_info["_" + key][i]:
+                        episode[key] = _scalar(value[i])
+                episode["terminal_observation"] = info["final_obs"][i]
+                episode["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                self.reset_infos[i] = {}
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        self.vector_env.close()
+
+    # -- attributes: the sub-envs are Rust plants, so the vector env answers for all --
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self.vector_env, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        if sorted(self._get_indices(indices)) != list(range(self.num_envs)):
+            raise NotImplementedError(
+                f"set_attr({attr_name!r}) on a subset of sub-envs: the native sub-envs "
+                "share one Python object; set it on all of them"
+            )
+        setattr(self.vector_env, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
+        raise NotImplementedError(
+            f"env_method({method_name!r}): the native sub-envs are not Python envs; use "
+            "F8StallSB3VecEnv.vector_env, the F8StallVectorEnv behind it"
+        )
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    @property
+    def states(self) -> np.ndarray:
+        """The plant states ``(N, 4)`` float64 ``[alpha, theta, q, elevator]``."""
+        return self.vector_env.states
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None for _ in range(self.num_envs)]
+
+
+def _scalar(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+__all__ = ["F8StallSB3VecEnv"]

@@ -1,0 +1,157 @@
+"""F8StallVectorEnv: the native vector env against the single env it batches."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+import f8stall  # noqa: F401  (registers the ids)
+from f8stall import F8StallEnv, F8StallVectorEnv
+
+N = 4
+
+
+def make_vec(num_envs=N, **kwargs):
+    return gym.make_vec(
+        "F8Stall-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs
+    )
+
+
+def test_make_vec_gives_the_native_vector_env():
+    env = make_vec()
+    assert isinstance(env, VectorEnv) and isinstance(env.unwrapped, F8StallVectorEnv)
+    assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    assert env.single_action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    assert env.action_space.shape == (N, 1) and env.observation_space.shape == (N, 3)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (N, 3) and obs.dtype == np.float32 and obs in env.observation_space
+    assert info == {}
+    lag = gym.make_vec("F8StallLag-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    assert lag.reset(seed=0)[0].shape == (2, 4)
+
+
+def actions_for(rng, n):
+    # Beyond the limit on purpose: clipping must match too.
+    return rng.uniform(-1.3, 1.3, size=(n, 1)).astype(np.float32)
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_sub_env_i_is_the_single_env_with_seed_plus_i(mode):
+    kwargs = {"horizon_s": 0.5, "initial_state": {"alpha_deg": [30.0, 58.0]}}
+    vec = make_vec(autoreset_mode=mode, **kwargs)
+    singles = [F8StallEnv(**kwargs) for _ in range(N)]
+    seed = 123
+    vobs, _ = vec.reset(seed=seed)
+    for i, env in enumerate(singles):
+        obs, _ = env.reset(seed=seed + i)
+        assert obs.tobytes() == vobs[i].tobytes()
+    rng = np.random.default_rng(5)
+    pending = [False] * N  # NEXT_STEP: the single env resets at this step
+    ends = terminations = 0
+    for _ in range(400):
+        actions = actions_for(rng, N)
+        vobs, vrew, vterm, vtrunc, vinfo = vec.step(actions)
+        for i, env in enumerate(singles):
+            if pending[i]:
+                obs, _ = env.reset()
+                reward, terminated, truncated = 0.0, False, False
+                pending[i] = False
+                assert not vinfo["_elevator_deg"][i]
+            else:
+                obs, reward, terminated, truncated, info = env.step(actions[i])
+                done = terminated or truncated
+                if mode == AutoresetMode.NEXT_STEP:
+                    pending[i] = done
+                    assert vinfo["_elevator_deg"][i]
+                    assert vinfo["elevator_deg"][i] == info["elevator_deg"]
+                    assert vinfo["altitude_m"][i] == info["altitude_m"]
+                    if done:
+                        assert vinfo["_cost"][i] and vinfo["cost"][i] == info["cost"]
+                        assert vinfo["recovered"][i] == info["recovered"]
+                else:
+                    source = vinfo["final_info"] if done else vinfo
+                    assert source["elevator_deg"][i] == info["elevator_deg"]
+                    if done:
+                        assert vinfo["_final_obs"][i]
+                        assert vinfo["final_obs"][i].tobytes() == obs.tobytes()
+                        assert vinfo["final_info"]["cost"][i] == info["cost"]
+                        assert not vinfo["_elevator_deg"][i]
+                        obs, _ = env.reset()
+                ends += done
+                terminations += terminated
+            assert obs.tobytes() == vobs[i].tobytes()
+            assert (reward, terminated, truncated) == (vrew[i], vterm[i], vtrunc[i])
+    # The test covered autoresets after both ways an episode ends.
+    assert ends >= 2 * N and terminations >= 1 and ends - terminations >= 1
+
+
+def test_infos_are_batched_with_masks():
+    vec = make_vec(horizon_s=0.05)
+    vec.reset(seed=0)
+    actions = np.zeros((N, 1), dtype=np.float32)
+    for _ in range(4):
+        _, _, _, truncated, info = vec.step(actions)
+        assert info["_elevator_deg"].all() and "cost" not in info
+    _, _, terminated, truncated, info = vec.step(actions)
+    assert truncated.all() and not terminated.any()
+    for key in f8stall._native.METRIC_NAMES:
+        assert info[key].shape == (N,) and info["_" + key].all()
+    assert info["steps"].tolist() == [5] * N
+    _, rewards, _, _, info = vec.step(actions)  # the autoreset step
+    assert not info["_elevator_deg"].any() and (rewards == 0.0).all()
+
+
+def test_max_episode_steps_truncates():
+    vec = make_vec(max_episode_steps=7)
+    vec.reset(seed=0)
+    for _ in range(6):
+        *_, truncated, info = vec.step(np.zeros((N, 1), dtype=np.float32))
+        assert not truncated.any()
+    *_, truncated, info = vec.step(np.zeros((N, 1), dtype=np.float32))
+    assert truncated.all() and info["_cost"].all()
+
+
+def test_reset_seeds_list_options_and_mask():
+    vec = make_vec()
+    a, _ = vec.reset(seed=[1, 2, 3, 4])
+    b, _ = vec.reset(seed=1)
+    np.testing.assert_array_equal(a, b)
+    obs, _ = vec.reset(options={"alpha0_deg": 20.0})
+    np.testing.assert_array_equal(obs, np.tile(np.float32([math.radians(20.0), 0, 0]), (N, 1)))
+    mask = np.array([True, False, False, True])
+    obs, _ = vec.reset(options={"alpha0_deg": 10.0, "reset_mask": mask})
+    assert obs[0, 0] == obs[3, 0] == np.float32(math.radians(10.0))
+    assert obs[1, 0] == obs[2, 0] == np.float32(math.radians(20.0))
+    with pytest.raises(ValueError, match="seed has 2 entries"):
+        vec.reset(seed=[1, 2])
+    with pytest.raises(ValueError, match="alpha_deg"):
+        vec.reset(options={"alpha_deg": 1.0})
+
+
+def test_bad_actions_raise_and_lose_nothing():
+    vec = make_vec()
+    vec.reset(seed=0)
+    before = vec.unwrapped.states.copy()
+    bad = np.zeros((N, 1), dtype=np.float32)
+    bad[2, 0] = np.nan
+    with pytest.raises(ValueError, match="sub-env 2 is NaN"):
+        vec.step(bad)
+    with pytest.raises(ValueError, match=r"shape \(3, 1\)"):
+        vec.step(np.zeros((3, 1), dtype=np.float32))
+    with pytest.raises(ValueError, match=r"shape \(4, 2\)"):
+        vec.step(np.zeros((4, 2)))
+    np.testing.assert_array_equal(vec.unwrapped.states, before)
+    vec.step(np.zeros(N))  # (N,) is taken too
+
+
+def test_bad_construction_arguments():
+    with pytest.raises(ValueError, match="DISABLED|Disabled"):
+        make_vec(autoreset_mode=AutoresetMode.DISABLED)
+    with pytest.raises(TypeError, match="bogus"):
+        make_vec(bogus=1)
+    with pytest.raises(RuntimeError, match="reset"):
+        make_vec().step(np.zeros((N, 1), dtype=np.float32))
