@@ -12,9 +12,10 @@ is pinned, x(T) = 0; after T the zero control keeps the aircraft at trim at zero
 the optimum over T is the optimum over the 30 s protocol horizon once T is long enough
 (the script checks it by solving again on a longer horizon).
 
-It then bisects the largest alpha0 for which x(T) = 0 is reachable at all under the
-elevator limit (and without leaving the protocol's divergence box): the physical limit of
-every controller's recovery envelope.
+It then finds the largest alpha0 for which x(T) = 0 is reachable at all under the
+elevator limit without leaving the protocol's divergence box (one NLP with alpha0 free
+and maximised, checked at 0.01 deg): the physical limit of every controller's recovery
+envelope. The same limit without the box is reported beside it.
 
     python scripts/optimal_control.py --out results/optimal.json
 """
@@ -28,11 +29,11 @@ import os
 import sys
 import tempfile
 import time
-import tomllib
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
+import tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_ALPHA0_DEG = (25.69, 25.99, 27.0, 30.0, 35.0)
@@ -46,33 +47,29 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--spec", type=Path, default=ROOT / "envs" / "F8Stall-v0.toml")
     p.add_argument("--alpha0-deg", type=float, nargs="+", default=list(PAPER_ALPHA0_DEG))
-    p.add_argument("--horizon-s", type=float, default=10.0, help="optimisation horizon T")
+    p.add_argument(
+        "--horizon-s", type=float, default=None, help="optimisation horizon T (the spec's: 30 s)"
+    )
     p.add_argument(
         "--check-horizon-s",
         type=float,
-        default=15.0,
-        help="solve again on this longer horizon to check that T settles (0: skip)",
-    )
-    p.add_argument(
-        "--limit-bracket-deg",
-        type=float,
-        nargs=2,
-        default=(36.0, 42.0),
-        metavar=("LO", "HI"),
-        help="bisection bracket for the feasibility limit",
+        default=None,
+        help="solve again on this longer horizon to check that T settles (T + 10 s; 0: skip)",
     )
     p.add_argument("--limit-resolution-deg", type=float, default=0.01)
-    p.add_argument("--no-limit", action="store_true", help="skip the feasibility bisection")
+    p.add_argument("--no-limit", action="store_true", help="skip the feasibility limit")
     p.add_argument("--out", type=Path, default=ROOT / "results" / "optimal.json")
     p.add_argument("--verbose", action="store_true", help="IPOPT's own iteration log")
     args = p.parse_args(argv)
+    args.spec_table = load_spec(args.spec)
+    if args.horizon_s is None:
+        args.horizon_s = float(args.spec_table["horizon_s"])
+    if args.check_horizon_s is None:
+        args.check_horizon_s = args.horizon_s + 10.0
     if not args.horizon_s > 0:
         p.error(f"--horizon-s must be > 0, got {args.horizon_s}")
     if args.check_horizon_s and args.check_horizon_s <= args.horizon_s:
         p.error(f"--check-horizon-s ({args.check_horizon_s}) must exceed --horizon-s or be 0")
-    lo, hi = args.limit_bracket_deg
-    if not lo < hi:
-        p.error(f"--limit-bracket-deg needs LO < HI, got {lo} {hi}")
     if not args.limit_resolution_deg > 0:
         p.error(f"--limit-resolution-deg must be > 0, got {args.limit_resolution_deg}")
     for a in args.alpha0_deg:
@@ -133,8 +130,10 @@ def rk4_interval(dt_s: float) -> ca.Function:
     y4 = x + dt_s * k3
     k4 = ode(y4)
     x_next = x + dt_s / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    cost = dt_s / 6.0 * (
-        cost_rate(x, u) + 2.0 * cost_rate(y2, u) + 2.0 * cost_rate(y3, u) + cost_rate(y4, u)
+    cost = (
+        dt_s
+        / 6.0
+        * (cost_rate(x, u) + 2.0 * cost_rate(y2, u) + 2.0 * cost_rate(y3, u) + cost_rate(y4, u))
     )
     return ca.Function("F", [x, u], [x_next, cost], ["x", "u"], ["x_next", "cost"])
 
@@ -162,7 +161,9 @@ def fly_numpy(alpha0_rad: float, elevator_rad: np.ndarray, dt_s: float):
 # 3. The transcription: decision variables [X_0..X_N, U_0..U_{N-1}], defects as g = 0
 # ---------------------------------------------------------------------------------------
 class Transcription:
-    """One NLP per horizon, reused for every alpha0 (only the bounds of X_0 change)."""
+    """The NLP of one horizon, reused for every alpha0 (only the bounds of X_0 change):
+    min J subject to the RK4 defects, |u| <= limit, the divergence box and x(T) = 0.
+    ``max_alpha0`` is the same transcription with alpha0 free and maximised."""
 
     def __init__(self, spec: dict, horizon_s: float, verbose: bool = False):
         self.dt_s = float(spec["dt_s"])
@@ -175,7 +176,9 @@ class Transcription:
         U = ca.MX.sym("U", 1, n)
         step = rk4_interval(self.dt_s).map(n)
         x_next, cost = step(X[:, :n], U)
-        nlp = {"x": ca.veccat(X, U), "f": ca.sum2(cost), "g": ca.vec(x_next - X[:, 1:])}
+        J = ca.sum2(cost)
+        w = ca.veccat(X, U)
+        g = ca.vec(x_next - X[:, 1:])
         opts = {
             "ipopt.linear_solver": "mumps",
             "ipopt.tol": 1e-10,
@@ -183,7 +186,13 @@ class Transcription:
             "ipopt.print_level": 5 if verbose else 0,
             "print_time": False,
         }
-        self.solver = ca.nlpsol("ocp", "ipopt", nlp, opts)
+        self.solver = ca.nlpsol("ocp", "ipopt", {"x": w, "f": J, "g": g}, opts)
+        # The largest alpha0 from which x(T) = 0 is reachable, as one NLP: alpha0 is a
+        # decision variable. The 1e-6 J picks one control among the many at the limit
+        # (it moves the optimum by far less than 0.01 deg).
+        self.stretcher = ca.nlpsol(
+            "max_alpha0", "ipopt", {"x": w, "f": -X[0, 0] + 1e-6 * J, "g": g}, opts
+        )
         self.n_x = 3 * (n + 1)
 
     def bounds(self, alpha0_rad: float):
@@ -205,20 +214,24 @@ class Transcription:
         X[0] = np.linspace(alpha0_rad, 0.0, n + 1)
         return np.concatenate([X.ravel(order="F"), np.full(n, 0.1)])
 
-    def solve(self, alpha0_rad: float, guess: np.ndarray | None = None) -> dict:
+    def _run(self, solver, alpha0_rad: float, guess: np.ndarray | None) -> dict:
         lbx, ubx = self.bounds(alpha0_rad)
-        x0 = self.initial_guess(alpha0_rad) if guess is None else guess
-        x0 = np.clip(x0, lbx, ubx)
+        return self._run_bounds(
+            solver, lbx, ubx, self.initial_guess(alpha0_rad) if guess is None else guess
+        )
+
+    def _run_bounds(self, solver, lbx: np.ndarray, ubx: np.ndarray, guess: np.ndarray) -> dict:
+        x0 = np.clip(guess, lbx, ubx)
         g0 = np.zeros(3 * self.n)
         started = time.perf_counter()
-        sol = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=g0, ubg=g0)
-        stats = self.solver.stats()
+        sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=g0, ubg=g0)
+        stats = solver.stats()
         w = np.asarray(sol["x"]).ravel()
         X = w[: self.n_x].reshape((3, self.n + 1), order="F")
         U = w[self.n_x :]
-        defect = float(np.max(np.abs(np.asarray(sol["g"])))) if self.n else 0.0
+        defect = float(np.max(np.abs(np.asarray(sol["g"]))))
         return {
-            "feasible": bool(stats["success"]) and defect < 1e-8,
+            "success": bool(stats["success"]) and defect < 1e-8,
             "status": stats["return_status"],
             "iterations": int(stats["iter_count"]),
             "solve_s": time.perf_counter() - started,
@@ -227,6 +240,18 @@ class Transcription:
             "U": U,
             "w": w,
         }
+
+    def solve(self, alpha0_rad: float, guess: np.ndarray | None = None) -> dict:
+        sol = self._run(self.solver, alpha0_rad, guess)
+        sol["feasible"] = sol["success"]
+        return sol
+
+    def max_alpha0(self, guess: np.ndarray) -> dict:
+        lbx, ubx = self.bounds(0.0)
+        lbx[0], ubx[0] = 0.0, self.box[0]
+        sol = self._run_bounds(self.stretcher, lbx, ubx, guess)
+        sol["alpha0_deg"] = math.degrees(float(sol["X"][0, 0]))
+        return sol
 
     def resample(self, other: Transcription, solution: dict) -> np.ndarray:
         """A warm start for this (longer) horizon from a shorter one's solution: trim after."""
@@ -239,8 +264,40 @@ class Transcription:
 
 
 # ---------------------------------------------------------------------------------------
-# 4. Main: the table's alpha0s, warm-started in order, then the feasibility bisection
+# 4. Main: the table's alpha0s, warm-started in order, then the feasibility limit
 # ---------------------------------------------------------------------------------------
+def feasibility_limit(ocp: Transcription, resolution_deg: float, guess: np.ndarray) -> dict:
+    """The largest alpha0 (theta0 = q0 = 0) from which x(T) = 0 is reachable.
+
+    Solved as one NLP (maximise alpha0 over the transcription with alpha0 free),
+    warm-started from a solution near the limit, then checked at the resolution: the
+    pinned min-J problem must solve at the limit rounded down. (Bisection on the
+    pinned problem's success finds the same number, but each infeasible side costs
+    IPOPT hundreds of restoration iterations.)
+    """
+    top = ocp.max_alpha0(guess)
+    if not top["success"]:
+        raise SystemExit(f"the max-alpha0 NLP did not converge: {top['status']}")
+    limit_deg = math.floor(top["alpha0_deg"] / resolution_deg) * resolution_deg
+    below = ocp.solve(math.radians(limit_deg), top["w"])
+    if not below["feasible"]:
+        raise SystemExit(
+            f"the max-alpha0 NLP says {top['alpha0_deg']:.4f} deg, but min J from "
+            f"{limit_deg:.2f} deg does not solve ({below['status']})"
+        )
+    return {
+        "alpha0_deg": round(limit_deg, 6),
+        "max_alpha0_deg": top["alpha0_deg"],
+        "resolution_deg": resolution_deg,
+        "cost_at_limit": below["cost"],
+        "iterations": top["iterations"],
+        "solve_s": round(top["solve_s"], 3),
+        "peak_alpha_deg_at_limit": math.degrees(float(top["X"][0].max())),
+        "peak_abs_theta_deg_at_limit": math.degrees(float(np.abs(top["X"][1]).max())),
+        "peak_abs_pitch_rate_deg_s_at_limit": math.degrees(float(np.abs(top["X"][2]).max())),
+    }
+
+
 def write_json_atomically(path: Path, payload: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -256,10 +313,12 @@ def write_json_atomically(path: Path, payload: dict) -> None:
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
-    spec = load_spec(args.spec)
+    spec = args.spec_table
     started = time.perf_counter()
     ocp = Transcription(spec, args.horizon_s, args.verbose)
-    check = Transcription(spec, args.check_horizon_s, args.verbose) if args.check_horizon_s else None
+    check = (
+        Transcription(spec, args.check_horizon_s, args.verbose) if args.check_horizon_s else None
+    )
     dt_s = ocp.dt_s
 
     solutions, guess = [], None
@@ -298,39 +357,24 @@ def main(argv: list[str] | None = None) -> dict:
             print(f"alpha0 {alpha0_deg:6.2f} deg: infeasible ({sol['status']})", flush=True)
         solutions.append(entry)
 
-    limit = None
+    limit = unboxed = None
     if not args.no_limit:
-        # Bisection on "x(T) = 0 is reachable"; each solve warm-starts from the last
-        # feasible one (a nearby alpha0), which is what keeps IPOPT on the right branch.
-        lo, hi = args.limit_bracket_deg
-        lo_sol = ocp.solve(math.radians(lo), guess)
-        if not lo_sol["feasible"]:
-            lo_sol = ocp.solve(math.radians(lo), None)
-        hi_sol = ocp.solve(math.radians(hi), lo_sol["w"] if lo_sol["feasible"] else None)
-        if not lo_sol["feasible"] or hi_sol["feasible"]:
-            raise SystemExit(
-                f"--limit-bracket-deg {lo} {hi} does not bracket the limit: "
-                f"feasible at {lo}: {lo_sol['feasible']}, at {hi}: {hi_sol['feasible']}"
-            )
-        best, trials = lo_sol, []
-        while hi - lo > args.limit_resolution_deg * 0.5:
-            mid = 0.5 * (lo + hi)
-            sol = ocp.solve(math.radians(mid), best["w"])
-            trials.append({"alpha0_deg": mid, "feasible": sol["feasible"], "status": sol["status"]})
-            print(f"  limit bisection {mid:.4f} deg: {sol['status']}", flush=True)
-            if sol["feasible"]:
-                lo, best = mid, sol
-            else:
-                hi = mid
-        limit = {
-            "alpha0_deg": math.floor(lo / args.limit_resolution_deg) * args.limit_resolution_deg,
-            "largest_feasible_deg": lo,
-            "smallest_infeasible_deg": hi,
-            "resolution_deg": args.limit_resolution_deg,
-            "peak_alpha_deg_at_limit": math.degrees(float(best["X"][0].max())),
-            "trials": trials,
-        }
-        print(f"feasibility limit: {limit['alpha0_deg']:.2f} deg (infeasible at {hi:.4f})")
+        if guess is None:
+            raise SystemExit("the feasibility limit needs a solved alpha0 to start from")
+        limit = feasibility_limit(ocp, args.limit_resolution_deg, guess)
+        print(
+            f"feasibility limit: {limit['alpha0_deg']:.2f} deg "
+            f"(NLP max {limit['max_alpha0_deg']:.4f} deg, {limit['solve_s']} s)",
+            flush=True,
+        )
+        # The same without the divergence box: the aircraft then loops (theta past
+        # 360 deg), which the protocol counts as diverged, but it is the number the
+        # model alone allows.
+        free = {**spec, "divergence": {k: 1e4 for k in spec["divergence"]}}
+        unboxed = feasibility_limit(
+            Transcription(free, args.horizon_s), args.limit_resolution_deg, guess
+        )
+        print(f"  without the divergence box: {unboxed['alpha0_deg']:.2f} deg", flush=True)
 
     payload = {
         "spec": spec["id"],
@@ -341,6 +385,7 @@ def main(argv: list[str] | None = None) -> dict:
         "divergence_box_deg": spec["divergence"],
         "solutions": solutions,
         "feasibility_limit": limit,
+        "feasibility_limit_without_box": unboxed,
         "wall_s": round(time.perf_counter() - started, 2),
     }
     write_json_atomically(args.out, payload)

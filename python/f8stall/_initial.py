@@ -21,6 +21,13 @@ def draw_initial_state(spec: Spec, rng: np.random.Generator) -> list[float]:
     return np.deg2rad(rng.uniform(low, high)).tolist()
 
 
+def draw_initial_states(spec: Spec, rng: np.random.Generator, k: int) -> np.ndarray:
+    """``k`` successive draws of ``draw_initial_state`` in one call, ``(k, 3)``: numpy
+    draws the same numbers in the same order either way."""
+    low, high = spec.initial_state_deg
+    return np.deg2rad(rng.uniform(low, high, size=(k, 3)))
+
+
 def state_from_options(spec: Spec, options: Mapping[str, Any]) -> list[float] | None:
     """The initial state the options ask for, or None to draw one. Raises ValueError
     naming any option that is unknown or impossible."""

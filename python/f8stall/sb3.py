@@ -138,7 +138,11 @@ class F8StallSB3VecEnv(VecEnv):
         setattr(self.vector_env, attr_name, value)
 
     def env_method(
-        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
     ) -> list[Any]:
         raise NotImplementedError(
             f"env_method({method_name!r}): the native sub-envs are not Python envs; use "

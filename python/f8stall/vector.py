@@ -11,7 +11,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from f8stall import _native
-from f8stall._initial import draw_initial_state, state_from_options
+from f8stall._initial import draw_initial_states, state_from_options
 from f8stall._spec import make_spec
 
 
@@ -45,6 +45,9 @@ class F8StallVectorEnv(VectorEnv):
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    #: Initial states drawn ahead per sub-env, one numpy call for this many episodes.
+    draws_ahead = 16
 
     def __init__(
         self,
@@ -84,8 +87,11 @@ class F8StallVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
 
-    def _draw(self, i: int) -> list[float]:
-        return draw_initial_state(self.plant_spec, self._rngs[i])
+    def _refill(self, indices: np.ndarray) -> None:
+        draws = [
+            draw_initial_states(self.plant_spec, self._rngs[i], self.draws_ahead) for i in indices
+        ]
+        self._core.push_initial_states([int(i) for i in indices], np.stack(draws))
 
     def reset(
         self,
@@ -118,17 +124,27 @@ class F8StallVectorEnv(VectorEnv):
                 f"reset option reset_mask must be a bool array of shape ({self.num_envs},)"
             )
         given = state_from_options(self.plant_spec, options)
-        for i in np.flatnonzero(mask):
-            if seeds[i] is not None or self._rngs[i] is None:
-                self._rngs[i], _ = seeding.np_random(seeds[i])
-            state = self._draw(i) if given is None else given
-            try:
-                self._core.reset_env(int(i), state)
+        if given is not None:
+            try:  # before anything changes
+                self._core.check_state(given)
             except ValueError as e:
                 raise ValueError(f"reset options {options}: {e}") from None
-            # The next episode's start, drawn now: the same draws, in the same order,
-            # as a single env seeded alike makes at its resets.
-            self._core.set_next_initial(int(i), self._draw(i))
+        indices = np.flatnonzero(mask)
+        reseeded = []
+        for i in indices:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
+                self._core.clear_queue(int(i))
+                reseeded.append(i)
+        if reseeded:
+            self._refill(np.array(reseeded))
+        for i in indices:
+            # Without options: the next of the draws a single env seeded alike makes at
+            # its resets, in the same order.
+            self._core.reset_env(int(i), given)
+        hungry = [i for i in indices if self._core.queue_len(int(i)) == 0]
+        if hungry:
+            self._refill(np.array(hungry))
         return self._core.observations(), {}
 
     def step(
@@ -136,13 +152,10 @@ class F8StallVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if self._rngs[0] is None:
             raise RuntimeError("step() before reset(): call reset() first")
-        out = self._core.step(actions)
-        obs, rewards, terminated, truncated, elevator_deg, altitude_m, stepped, consumed, ended = (
-            out
-        )
-        if consumed.any():
-            for i in np.flatnonzero(consumed):
-                self._core.set_next_initial(int(i), self._draw(i))
+        obs, rewards, terminated, truncated, *rest = self._core.step(actions)
+        elevator_deg, altitude_m, stepped, hungry, ended = rest
+        if hungry.size:
+            self._refill(hungry)
         if ended is None:
             return (
                 obs,

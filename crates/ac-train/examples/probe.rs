@@ -5,7 +5,7 @@ use f8_plant::EnvSpec;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let config = args.get(1).map_or_else(TrainConfig::default, |p| TrainConfig::from_path(p.as_ref()).unwrap());
+    let config = args.get(1).filter(|s| !s.is_empty()).map_or_else(TrainConfig::default, |p| TrainConfig::from_path(p.as_ref()).unwrap());
     let spec = args.get(2).map_or_else(EnvSpec::default, |p| EnvSpec::from_path(p.as_ref()).unwrap());
     let t0 = std::time::Instant::now();
     let mut trainer = Trainer::new(&spec, &config, 0).unwrap();

@@ -39,8 +39,11 @@ pub struct SamplingConfig {
     pub envelope_margin_deg: f64,
     /// Length of each training trajectory, s.
     pub rollout_s: f64,
-    /// Every this many control intervals a visited state becomes a training state.
+    /// Every this many control intervals a visited state becomes a training state ...
     pub sample_every_steps: usize,
+    /// ... up to this time into the trajectory, s (the rest, near trim, still carries the
+    /// costate back to the sampled states).
+    pub sample_until_s: f64,
     /// A trajectory is cut where |alpha| leaves this bound, deg: the action network
     /// learns nothing from departed states.
     pub domain_alpha_deg: f64,
@@ -57,6 +60,7 @@ impl Default for SamplingConfig {
             envelope_margin_deg: 3.0,
             rollout_s: 8.0,
             sample_every_steps: 10,
+            sample_until_s: 4.0,
             domain_alpha_deg: 42.0,
             recovered_within_deg: 1.0,
         }
@@ -76,6 +80,9 @@ pub struct DhpConfig {
     /// beta of DHP(beta): 0 is the paper's one-step critic target, 1 the held policy's
     /// exact costate along each trajectory (same fixed point, faster propagation).
     pub trace_decay: f64,
+    /// Grid over [-limit, limit] on which the action target's objective is compared
+    /// before the Gauss-Newton refinement (it need not be convex in u); below 2: none.
+    pub action_grid_points: usize,
     /// Gauss-Newton iterations of the action target per state (x+ depends on u).
     pub action_iterations: usize,
     /// Beyond the elevator limit the action target is kept up to this multiple of it
@@ -97,6 +104,7 @@ impl Default for DhpConfig {
             action_tolerance_deg: 0.02,
             critic_tolerance: 2e-3,
             trace_decay: 1.0,
+            action_grid_points: 17,
             action_iterations: 8,
             target_overshoot: 1.5,
             lag_command_weight: 1.0,
@@ -192,6 +200,7 @@ impl TrainConfig {
             ));
         }
         positive("sampling.recovered_within_deg", s.recovered_within_deg)?;
+        positive("sampling.sample_until_s", s.sample_until_s)?;
         if !(s.alpha0_max_deg.is_finite() && s.alpha0_max_deg > 0.0 && s.alpha0_max_deg < s.domain_alpha_deg) {
             return Err(format!(
                 "sampling.alpha0_max_deg = {}: must be positive and below sampling.domain_alpha_deg = {}",

@@ -203,35 +203,78 @@ pub struct ActionTarget {
     pub gradient: f64,
 }
 
+/// How the action target is searched.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActionSearch {
+    /// Points of the grid over `[-limit, limit]` on which `Q(u) = U(x, u) + J(F(x, u))`
+    /// is compared (by integrating its slope, the critic giving `dJ/dx`); fewer than 2:
+    /// no grid, Gauss-Newton from `start`. The grid finds the global minimum where `Q`
+    /// is not convex in u (the full model: at high alpha a large deflection loses
+    /// effectiveness).
+    pub grid_points: usize,
+    /// Gauss-Newton refinements after the grid.
+    pub iterations: usize,
+    pub overshoot: f64,
+}
+
+/// Slope and Gauss-Newton curvature of `Q(u)` (the critic's Jacobian standing in for
+/// the Hessian of J).
+fn slope<D: Dynamics + ?Sized, C: Costate + ?Sized>(dynamics: &D, utility: &Utility, critic: &C, x: &PlantState, u: f64) -> (f64, f64) {
+    let t = dynamics.transition(x, u);
+    let (lambda, jac) = critic.costate_with_jacobian(&t.next);
+    let gradient = utility.du(u) + t.dfdu.dot(&lambda);
+    let sym = (jac + jac.transpose()) * 0.5;
+    let curvature = utility.r * utility.dt_s + t.dfdu.dot(&(sym * t.dfdu)).max(0.0);
+    (gradient, curvature)
+}
+
 pub fn action_target<D: Dynamics + ?Sized, C: Costate + ?Sized>(
     dynamics: &D,
     utility: &Utility,
     critic: &C,
     x: &PlantState,
     start_rad: f64,
-    iterations: usize,
-    overshoot: f64,
+    search: &ActionSearch,
 ) -> ActionTarget {
     let limit = dynamics.limit_rad();
+    let (mut lo, mut hi) = (-limit, limit);
     let mut u = start_rad.clamp(-limit, limit);
+    if search.grid_points >= 2 {
+        let m = search.grid_points - 1;
+        let grid = |i: usize| -limit + 2.0 * limit * i as f64 / m as f64;
+        let mut q = 0.0;
+        let mut previous = slope(dynamics, utility, critic, x, grid(0)).0;
+        let (mut best, mut best_q) = (0, 0.0);
+        for i in 1..=m {
+            let g = slope(dynamics, utility, critic, x, grid(i)).0;
+            q += 0.5 * (previous + g) * (grid(i) - grid(i - 1));
+            previous = g;
+            if q < best_q {
+                best = i;
+                best_q = q;
+            }
+        }
+        u = grid(best);
+        lo = grid(best.saturating_sub(1));
+        hi = grid((best + 1).min(m));
+    }
     let mut unconstrained = u;
     let mut gradient = 0.0;
-    for _ in 0..iterations.max(1) {
-        let t = dynamics.transition(x, u);
-        let (lambda, jac) = critic.costate_with_jacobian(&t.next);
-        gradient = utility.du(u) + t.dfdu.dot(&lambda);
-        let sym = (jac + jac.transpose()) * 0.5;
-        let curvature = utility.r * utility.dt_s + t.dfdu.dot(&(sym * t.dfdu)).max(0.0);
-        unconstrained = u - gradient / curvature;
-        let next = unconstrained.clamp(-limit, limit);
+    for _ in 0..search.iterations.max(1) {
+        let (g, h) = slope(dynamics, utility, critic, x, u);
+        gradient = g;
+        unconstrained = u - g / h;
+        let next = unconstrained.clamp(lo, hi);
         let moved = (next - u).abs();
         u = next;
         if moved < 1e-12 {
             break;
         }
     }
+    // Only at the limit does the unconstrained step point past it.
+    let preclip = if u.abs() < limit { u } else { unconstrained };
     ActionTarget {
-        preclip: unconstrained.clamp(-overshoot * limit, overshoot * limit),
+        preclip: preclip.clamp(-search.overshoot * limit, search.overshoot * limit),
         gradient,
     }
 }

@@ -153,38 +153,26 @@ pub fn fit<R: Rng + ?Sized>(net: &mut Network, data: &Dataset, config: &FitConfi
     }
 }
 
-/// `J^T J` and `J^T r` of the scaled residuals.
+/// `J^T J` and `J^T r` of the scaled residuals (one matrix product: the blocked kernel
+/// of nalgebra is several times faster than accumulating row by row).
 fn normal_equations(net: &Network, data: &Dataset) -> (DMatrix<f64>, DVector<f64>) {
     let p = net.parameters();
-    let mut jtj = DMatrix::<f64>::zeros(p, p);
-    let mut jtr = DVector::<f64>::zeros(p);
+    let rows = data.len() * data.n_out;
+    let mut jacobian = DMatrix::<f64>::zeros(rows, p);
+    let mut residual = DVector::<f64>::zeros(rows);
     let prepared = net.prepare_weights();
     for i in 0..data.len() {
         let (y, jac) = prepared.forward_with_weight_jacobian(data.input(i));
         for k in 0..data.n_out {
             let s = net.output_scale[k];
-            let r = (y[k] - data.target(i)[k]) / s;
-            let row = &jac[k * p..(k + 1) * p];
-            for a in 0..p {
-                let ja = row[a] / s;
-                if ja == 0.0 {
-                    continue;
-                }
-                jtr[a] += ja * r;
-                // Upper triangle only (column-major storage: (a, b) with a <= b).
-                let col_scale = ja / s;
-                for b in a..p {
-                    jtj[(a, b)] += col_scale * row[b];
-                }
+            let r = i * data.n_out + k;
+            residual[r] = (y[k] - data.target(i)[k]) / s;
+            for (a, v) in jac[k * p..(k + 1) * p].iter().enumerate() {
+                jacobian[(r, a)] = v / s;
             }
         }
     }
-    for a in 0..p {
-        for b in 0..a {
-            jtj[(a, b)] = jtj[(b, a)];
-        }
-    }
-    (jtj, jtr)
+    (jacobian.tr_mul(&jacobian), jacobian.tr_mul(&residual))
 }
 
 fn levenberg_marquardt(net: &mut Network, data: &Dataset, config: &FitConfig, mut current: f64) -> f64 {
@@ -316,6 +304,6 @@ mod tests {
             let fd = (loss(&a, &data) - loss(&b, &data)) / (2.0 * h);
             assert!((fd - jtr[q]).abs() < 1e-5 * (1.0 + fd.abs()), "{q}: {fd} vs {}", jtr[q]);
         }
-        assert!((&jtj - jtj.transpose()).norm() == 0.0);
+        assert!((&jtj - jtj.transpose()).norm() < 1e-12 * jtj.norm());
     }
 }

@@ -147,7 +147,26 @@ impl PolicyFile {
             Some(v) => return Err(format!("schema_version = {v}: this build reads version {SCHEMA_VERSION}")),
             None => return Err("no integer \"schema_version\" key".into()),
         }
-        let file: PolicyFile = serde_json::from_value(value).map_err(|e| format!("bad policy file: {e}"))?;
+        // Part by part, so that a bad value is named by the part it sits in.
+        let obj = value.as_object().expect("a value with a schema key is an object");
+        const KEYS: [&str; 8] = ["schema", "schema_version", "spec", "seed", "config", "action", "critic", "training"];
+        if let Some(k) = obj.keys().find(|k| !KEYS.contains(&k.as_str())) {
+            return Err(format!("unknown key {k:?} (expected {KEYS:?})"));
+        }
+        fn part<T: serde::de::DeserializeOwned>(obj: &serde_json::Map<String, serde_json::Value>, key: &str) -> Result<T, String> {
+            let v = obj.get(key).ok_or_else(|| format!("missing key {key:?}"))?;
+            serde_json::from_value(v.clone()).map_err(|e| format!("{key}: {e}"))
+        }
+        let file = PolicyFile {
+            schema: SCHEMA.into(),
+            schema_version: SCHEMA_VERSION,
+            spec: part(obj, "spec")?,
+            seed: part(obj, "seed")?,
+            config: part(obj, "config")?,
+            action: part(obj, "action")?,
+            critic: part(obj, "critic")?,
+            training: part(obj, "training")?,
+        };
         file.validate()?;
         Ok(file)
     }

@@ -17,7 +17,7 @@ use f8_plant::{EnvSpec, PlantState};
 
 use crate::config::TrainConfig;
 use crate::dhp::{
-    action_target, costate_targets, policy, rollout, ActionLaw, Costate, Dynamics, LinearAction, LinearCostate,
+    action_target, costate_targets, ActionSearch, policy, rollout, ActionLaw, Costate, Dynamics, LinearAction, LinearCostate,
     PlantDynamics, Rollout, Utility,
 };
 use crate::fit::{fit, Dataset};
@@ -243,7 +243,12 @@ impl Trainer {
     /// The training states of a rollout: every `sample_every_steps`-th visited state.
     fn sampled<'r>(&self, r: &'r Rollout) -> impl Iterator<Item = &'r PlantState> {
         let every = self.config.sampling.sample_every_steps;
-        r.states[..r.commands.len()].iter().step_by(every)
+        r.states[..self.sampled_len(r)].iter().step_by(every)
+    }
+
+    fn sampled_len(&self, r: &Rollout) -> usize {
+        let until = (self.config.sampling.sample_until_s / self.spec.dt_s).round() as usize;
+        r.commands.len().min(until.max(1))
     }
 
     fn recoverable(&self, r: &Rollout) -> bool {
@@ -260,6 +265,11 @@ impl Trainer {
         let limit = self.problem.dynamics.limit_rad();
         let dhp = self.config.dhp;
         let starts = self.initial_states(&mut rng);
+        let search = ActionSearch {
+            grid_points: dhp.action_grid_points,
+            iterations: dhp.action_iterations,
+            overshoot: dhp.target_overshoot,
+        };
 
         // Hold the critic, fit the action network on u*.
         let mut action_data = Dataset::new(n, 1);
@@ -271,15 +281,7 @@ impl Trainer {
                 let r = self.fly(&action, x0);
                 for x in self.sampled(&r) {
                     let (u, _) = policy(&action, x, limit);
-                    let t = action_target(
-                        &self.problem.dynamics,
-                        &self.problem.utility,
-                        &critic,
-                        x,
-                        u,
-                        dhp.action_iterations,
-                        dhp.target_overshoot,
-                    );
+                    let t = action_target(&self.problem.dynamics, &self.problem.utility, &critic, x, u, &search);
                     action_sq += (action.preclip(x) - t.preclip).powi(2);
                     action_data.push(&x.as_slice()[..n], &[t.preclip]);
                 }
@@ -302,7 +304,8 @@ impl Trainer {
                 recoverable += 1;
                 let targets = costate_targets(&r, &self.problem.utility, &critic, dhp.trace_decay);
                 let every = self.config.sampling.sample_every_steps;
-                for (x, t) in r.states.iter().zip(&targets).step_by(every) {
+                let len = self.sampled_len(&r);
+                for (x, t) in r.states[..len].iter().zip(&targets).step_by(every) {
                     diff_sq += (critic.costate(x) - t).norm_squared();
                     target_sq += t.norm_squared();
                     critic_data.push(&x.as_slice()[..n], &t.as_slice()[..n]);

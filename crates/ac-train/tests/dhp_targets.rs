@@ -3,7 +3,7 @@
 //! fixed point of both targets, for the one-step target and the chained DHP(beta) ones.
 
 use ac_train::dhp::{
-    action_target, costate_targets, critic_target, rollout, Dynamics, LinearAction, LinearCostate, LinearDynamics,
+    action_target, costate_targets, ActionSearch, critic_target, rollout, Dynamics, LinearAction, LinearCostate, LinearDynamics,
 };
 use ac_train::train::Problem;
 use ac_train::TrainConfig;
@@ -42,7 +42,12 @@ fn check(spec: &EnvSpec) {
         let lqr_u = -k.dot(&x);
         let lambda = p * x;
         // Start the action iteration away from the answer: it must find it.
-        let target = action_target(&linear, u, &critic, &x, 0.0, 4, 1.5);
+        let search = ActionSearch {
+            grid_points: 17,
+            iterations: 4,
+            overshoot: 1.5,
+        };
+        let target = action_target(&linear, u, &critic, &x, 0.0, &search);
         assert!((target.preclip - lqr_u).abs() < 1e-12, "{}: u* {} vs -K_d x {}", spec.id, target.preclip, lqr_u);
         assert!(target.gradient.abs() < 1e-14);
         let c = critic_target(&linear, u, &critic, &action, &x);
@@ -80,7 +85,12 @@ fn on_the_plant_the_targets_tend_to_the_riccati_solution_near_trim() {
     let critic = LinearCostate(p);
     for scale in [1e-3, 1e-4] {
         let x = PlantState::new(scale, -0.5 * scale, 2.0 * scale, 0.0);
-        let target = action_target(&problem.dynamics, &problem.utility, &critic, &x, 0.0, 8, 1.5);
+        let search = ActionSearch {
+            grid_points: 0,
+            iterations: 8,
+            overshoot: 1.5,
+        };
+        let target = action_target(&problem.dynamics, &problem.utility, &critic, &x, 0.0, &search);
         let lqr_u = -k.dot(&x);
         // The plant's nonlinearity is quadratic: the relative error shrinks with the state.
         assert!((target.preclip - lqr_u).abs() < 20.0 * scale * lqr_u.abs(), "{scale}: {} vs {lqr_u}", target.preclip);

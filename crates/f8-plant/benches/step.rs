@@ -68,9 +68,7 @@ fn batch_of(plant: Plant) -> (Batch, Vec<f64>) {
             &PlantState::new(0.1 + 0.4 * f, -0.05 + 0.1 * f, 0.05 - 0.1 * f, 0.0),
         );
     }
-    let commands = (0..BATCH)
-        .map(|i| -0.5 + i as f64 / BATCH as f64)
-        .collect();
+    let commands = (0..BATCH).map(|i| -0.5 + i as f64 / BATCH as f64).collect();
     (batch, commands)
 }
 

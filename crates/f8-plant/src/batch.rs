@@ -44,7 +44,12 @@ impl Batch {
     }
 
     pub fn get(&self, i: usize) -> PlantState {
-        PlantState::new(self.alpha[i], self.theta[i], self.pitch_rate[i], self.elevator[i])
+        PlantState::new(
+            self.alpha[i],
+            self.theta[i],
+            self.pitch_rate[i],
+            self.elevator[i],
+        )
     }
 
     pub fn set(&mut self, i: usize, s: &PlantState) {
@@ -88,7 +93,7 @@ impl Batch {
         let model = if FULL { Model::Full } else { Model::Affine };
         let elevator: Elevator = self.plant.elevator;
         let lag = elevator.lag();
-        let h = self.plant.dt_s / self.plant.substeps as f64;
+        let h = self.plant.h();
         let n = self.len();
         let commands = &commands_rad[..n];
         let (alpha, theta, pitch_rate, elev) = (

@@ -13,7 +13,8 @@ pub fn q_matrix() -> Matrix3<f64> {
 /// The integrand `1/2 (x^T Q x + R u^2)`.
 #[inline(always)]
 pub fn cost_rate(alpha: f64, theta: f64, q: f64, elevator_rad: f64) -> f64 {
-    0.5 * (Q_WEIGHT * (alpha * alpha + theta * theta + q * q) + R_WEIGHT * elevator_rad * elevator_rad)
+    0.5 * (Q_WEIGHT * (alpha * alpha + theta * theta + q * q)
+        + R_WEIGHT * elevator_rad * elevator_rad)
 }
 
 /// The utility of the discrete problem, `U(x, u) = 1/2 (x^T Q x + R u^2) dt`.

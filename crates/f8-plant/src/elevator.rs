@@ -7,11 +7,7 @@ use serde::{Deserialize, Serialize};
 /// unit variant of an internally tagged enum, so `kind = "ideal"` with a stray key
 /// would otherwise be accepted silently.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(
-    tag = "kind",
-    rename_all = "lowercase",
-    try_from = "ActuatorTable"
-)]
+#[serde(tag = "kind", rename_all = "lowercase", try_from = "ActuatorTable")]
 pub enum Actuator {
     /// The tail takes the (saturated) command at once.
     Ideal,
@@ -153,6 +149,9 @@ impl Lag {
     /// The deflection rate, clipped to the rate limit (branch-free).
     #[inline(always)]
     pub fn rate(self, position_rad: f64, command_rad: f64) -> f64 {
-        clip(self.raw_rate(position_rad, command_rad), self.rate_limit_rad_s)
+        clip(
+            self.raw_rate(position_rad, command_rad),
+            self.rate_limit_rad_s,
+        )
     }
 }

@@ -43,7 +43,11 @@ pub struct Envelope {
     pub islands_deg: Vec<f64>,
 }
 
-pub fn envelope(spec: &EnvSpec, controller: &dyn Controller, options: &EnvelopeOptions) -> Envelope {
+pub fn envelope(
+    spec: &EnvSpec,
+    controller: &dyn Controller,
+    options: &EnvelopeOptions,
+) -> Envelope {
     let recovers = |a: f64| run_from_alpha(spec, controller, a).recovered;
     let n = (options.max_alpha0_deg / options.scan_step_deg).round() as usize;
     let grid = |i: usize| i as f64 * options.scan_step_deg;

@@ -43,18 +43,24 @@ pub fn solve_care(
     // [W12; W22 + I] P = -[W11 + I; W21]
     let eye = DMatrix::<f64>::identity(n, n);
     let mut lhs = DMatrix::zeros(2 * n, n);
-    lhs.view_mut((0, 0), (n, n)).copy_from(&z.view((0, n), (n, n)));
-    lhs.view_mut((n, 0), (n, n)).copy_from(&(z.view((n, n), (n, n)) + &eye));
+    lhs.view_mut((0, 0), (n, n))
+        .copy_from(&z.view((0, n), (n, n)));
+    lhs.view_mut((n, 0), (n, n))
+        .copy_from(&(z.view((n, n), (n, n)) + &eye));
     let mut rhs = DMatrix::zeros(2 * n, n);
-    rhs.view_mut((0, 0), (n, n)).copy_from(&(-(z.view((0, 0), (n, n)) + &eye)));
-    rhs.view_mut((n, 0), (n, n)).copy_from(&(-z.view((n, 0), (n, n))));
+    rhs.view_mut((0, 0), (n, n))
+        .copy_from(&(-(z.view((0, 0), (n, n)) + &eye)));
+    rhs.view_mut((n, 0), (n, n))
+        .copy_from(&(-z.view((n, 0), (n, n))));
     let p = lhs
         .svd(true, true)
         .solve(&rhs, 1e-14)
         .map_err(|e| SpecError(format!("Riccati solver: {e}")))?;
     let p = (&p + p.transpose()) * 0.5;
     if !p.iter().all(|v| v.is_finite()) {
-        return Err(SpecError("Riccati solver: no stabilising solution (is (A, B) stabilisable?)".into()));
+        return Err(SpecError(
+            "Riccati solver: no stabilising solution (is (A, B) stabilisable?)".into(),
+        ));
     }
     Ok(p)
 }
@@ -98,7 +104,9 @@ pub fn solve_dare(
     }
     let p = (&hk + hk.transpose()) * 0.5;
     if !p.iter().all(|v| v.is_finite()) {
-        return Err(SpecError("discrete Riccati solver diverged (is (A, B) stabilisable?)".into()));
+        return Err(SpecError(
+            "discrete Riccati solver diverged (is (A, B) stabilisable?)".into(),
+        ));
     }
     Ok(p)
 }
@@ -139,7 +147,9 @@ mod tests {
         for i in 0..3 {
             assert!((k[(0, i)] - expected[i]).abs() < 1e-4, "K = {k}");
         }
-        let residual = a.transpose() * &p + &p * &a - &p * &b * r.clone().try_inverse().unwrap() * b.transpose() * &p + &q;
+        let residual = a.transpose() * &p + &p * &a
+            - &p * &b * r.clone().try_inverse().unwrap() * b.transpose() * &p
+            + &q;
         assert!(residual.norm() < 1e-9, "CARE residual {}", residual.norm());
     }
 

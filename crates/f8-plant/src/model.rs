@@ -105,7 +105,9 @@ impl std::str::FromStr for Model {
         match s {
             "affine" => Ok(Model::Affine),
             "full" => Ok(Model::Full),
-            other => Err(format!("unknown model {other:?}: expected \"affine\" or \"full\"")),
+            other => Err(format!(
+                "unknown model {other:?}: expected \"affine\" or \"full\""
+            )),
         }
     }
 }
@@ -125,6 +127,9 @@ mod tests {
 
     #[test]
     fn trim_is_an_equilibrium() {
-        assert_eq!(Model::Full.derivative(&Vector3::zeros(), 0.0), Vector3::zeros());
+        assert_eq!(
+            Model::Full.derivative(&Vector3::zeros(), 0.0),
+            Vector3::zeros()
+        );
     }
 }

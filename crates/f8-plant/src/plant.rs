@@ -76,17 +76,21 @@ impl Plant {
         Vector4::new(aircraft[0], aircraft[1], aircraft[2], 0.0)
     }
 
+    /// The RK4 step (no division in the common single-substep case: it would sit on
+    /// the step's dependency chain).
     #[inline(always)]
-    fn h(&self) -> f64 {
-        self.dt_s / self.substeps as f64
+    pub(crate) fn h(&self) -> f64 {
+        if self.substeps == 1 {
+            self.dt_s
+        } else {
+            self.dt_s / self.substeps as f64
+        }
     }
 
     /// `(d zdot / dz, d zdot / dc)`.
     #[inline(always)]
     fn ode_jacobian(&self, z: &Z, c: f64) -> (Matrix4<f64>, Vector4<f64>) {
-        let (dfdx, dfdu) = self
-            .model
-            .jacobians(&Vector3::new(z[0], z[1], z[2]), z[3]);
+        let (dfdx, dfdu) = self.model.jacobians(&Vector3::new(z[0], z[1], z[2]), z[3]);
         let (_, drate_dpos, drate_dcmd) = self.elevator.rate(z[3], c);
         let mut j = Matrix4::zeros();
         j.fixed_view_mut::<3, 3>(0, 0).copy_from(&dfdx);
@@ -170,7 +174,8 @@ impl Plant {
         };
         let mut t = Tangent::zeros();
         if has_lag {
-            t.fixed_view_mut::<4, 4>(0, 0).copy_from(&Matrix4::identity());
+            t.fixed_view_mut::<4, 4>(0, 0)
+                .copy_from(&Matrix4::identity());
         } else {
             // The tail takes the command: the old deflection does not matter.
             for i in 0..3 {

@@ -83,7 +83,13 @@ impl Recorder {
     /// One control interval: the state it started from, the elevator the tail took
     /// (rad; the saturated command, or the lagged position at the interval's end),
     /// and what the plant returned.
-    pub fn record(&mut self, start: &PlantState, applied_elevator_rad: f64, out: &StepOutput, diverged: bool) {
+    pub fn record(
+        &mut self,
+        start: &PlantState,
+        applied_elevator_rad: f64,
+        out: &StepOutput,
+        diverged: bool,
+    ) {
         self.steps += 1;
         self.cost += out.cost;
         self.altitude_m += out.altitude_change_m;
@@ -155,7 +161,12 @@ fn applied_elevator(spec: &EnvSpec, out: &StepOutput, command_rad: f64) -> f64 {
 }
 
 /// Fly `controller` from `initial`, optionally keeping the time history.
-fn fly(spec: &EnvSpec, controller: &dyn Controller, initial: &PlantState, keep: bool) -> (Metrics, Vec<Sample>) {
+fn fly(
+    spec: &EnvSpec,
+    controller: &dyn Controller,
+    initial: &PlantState,
+    keep: bool,
+) -> (Metrics, Vec<Sample>) {
     let plant = spec.plant();
     let mut recorder = Recorder::new(spec, initial);
     let mut state = *initial;
@@ -200,7 +211,11 @@ pub fn run(spec: &EnvSpec, controller: &dyn Controller, initial: &PlantState) ->
 }
 
 /// The metrics and the time history.
-pub fn simulate(spec: &EnvSpec, controller: &dyn Controller, initial: &PlantState) -> (Metrics, Vec<Sample>) {
+pub fn simulate(
+    spec: &EnvSpec,
+    controller: &dyn Controller,
+    initial: &PlantState,
+) -> (Metrics, Vec<Sample>) {
     fly(spec, controller, initial, true)
 }
 

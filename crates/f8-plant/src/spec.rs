@@ -16,8 +16,14 @@ use crate::plant::{Plant, PlantState};
 /// The specs shipped with the crate (and so inside the Python wheel).
 pub const BUILTIN_SPEC_SOURCES: [(&str, &str); 3] = [
     ("F8Stall-v0", include_str!("../../../envs/F8Stall-v0.toml")),
-    ("F8StallFull-v0", include_str!("../../../envs/F8StallFull-v0.toml")),
-    ("F8StallLag-v0", include_str!("../../../envs/F8StallLag-v0.toml")),
+    (
+        "F8StallFull-v0",
+        include_str!("../../../envs/F8StallFull-v0.toml"),
+    ),
+    (
+        "F8StallLag-v0",
+        include_str!("../../../envs/F8StallLag-v0.toml"),
+    ),
 ];
 
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -162,7 +168,9 @@ fn positive(key: &str, v: f64) -> Result<(), SpecError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(SpecError(format!("{key} = {v}: must be a positive finite number")))
+        Err(SpecError(format!(
+            "{key} = {v}: must be a positive finite number"
+        )))
     }
 }
 
@@ -179,7 +187,8 @@ fn range(key: &str, r: [f64; 2]) -> Result<(), SpecError> {
 
 impl EnvSpec {
     pub fn from_toml_str(text: &str) -> Result<EnvSpec, SpecError> {
-        let spec: EnvSpec = toml::from_str(text).map_err(|e| SpecError(format!("malformed env spec: {e}")))?;
+        let spec: EnvSpec =
+            toml::from_str(text).map_err(|e| SpecError(format!("malformed env spec: {e}")))?;
         spec.validate()?;
         Ok(spec)
     }
@@ -260,8 +269,12 @@ impl EnvSpec {
             }
             apply(&mut merged, key, value);
         }
-        let spec: EnvSpec = serde_json::from_value(merged)
-            .map_err(|e| SpecError(format!("bad options {}: {e}", serde_json::Value::Object(patch))))?;
+        let spec: EnvSpec = serde_json::from_value(merged).map_err(|e| {
+            SpecError(format!(
+                "bad options {}: {e}",
+                serde_json::Value::Object(patch)
+            ))
+        })?;
         spec.validate()?;
         Ok(spec)
     }
@@ -324,7 +337,11 @@ impl EnvSpec {
         for (key, r, bound) in [
             ("initial_state.alpha_deg", s.alpha_deg, d.alpha_deg),
             ("initial_state.theta_deg", s.theta_deg, d.theta_deg),
-            ("initial_state.pitch_rate_deg_s", s.pitch_rate_deg_s, d.pitch_rate_deg_s),
+            (
+                "initial_state.pitch_rate_deg_s",
+                s.pitch_rate_deg_s,
+                d.pitch_rate_deg_s,
+            ),
         ] {
             if r[0].abs() >= bound || r[1].abs() >= bound {
                 return Err(SpecError(format!(
@@ -363,7 +380,11 @@ impl EnvSpec {
     pub fn sample_initial_state<R: Rng + ?Sized>(&self, rng: &mut R) -> PlantState {
         let s = &self.initial_state;
         let mut draw = |r: [f64; 2]| (r[0] + (r[1] - r[0]) * rng.random::<f64>()).to_radians();
-        let x = Vector3::new(draw(s.alpha_deg), draw(s.theta_deg), draw(s.pitch_rate_deg_s));
+        let x = Vector3::new(
+            draw(s.alpha_deg),
+            draw(s.theta_deg),
+            draw(s.pitch_rate_deg_s),
+        );
         self.plant().initial_state(x)
     }
 }

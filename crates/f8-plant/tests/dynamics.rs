@@ -89,7 +89,10 @@ fn trim_is_an_equilibrium_of_the_models_and_the_plant() {
     for model in [Model::Affine, Model::Full] {
         assert_eq!(model.derivative(&Vector3::zeros(), 0.0), Vector3::zeros());
         for spec in f8_plant::EnvSpec::builtin_all() {
-            let plant = Plant { model, ..spec.plant() };
+            let plant = Plant {
+                model,
+                ..spec.plant()
+            };
             let mut s = PlantState::zeros();
             for _ in 0..1000 {
                 s = plant.next_state(&s, 0.0);

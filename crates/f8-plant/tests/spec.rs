@@ -39,14 +39,26 @@ fn the_paper_spec_is_the_papers_setting() {
     let p = s.plant();
     assert_eq!(p.elevator.limit_rad, 25f64.to_radians());
     assert_eq!(p.state_dim(), 3);
-    assert_eq!(EnvSpec::builtin("F8StallLag-v0").unwrap().plant().state_dim(), 4);
-    assert_eq!(EnvSpec::builtin("F8StallFull-v0").unwrap().model, Model::Full);
+    assert_eq!(
+        EnvSpec::builtin("F8StallLag-v0")
+            .unwrap()
+            .plant()
+            .state_dim(),
+        4
+    );
+    assert_eq!(
+        EnvSpec::builtin("F8StallFull-v0").unwrap().model,
+        Model::Full
+    );
 }
 
 #[test]
 fn unknown_builtin_id_lists_the_known_ones() {
     let e = EnvSpec::builtin("F8Stall-v9").unwrap_err().0;
-    assert!(e.contains("F8Stall-v9") && e.contains("F8StallLag-v0"), "{e}");
+    assert!(
+        e.contains("F8Stall-v9") && e.contains("F8StallLag-v0"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -75,13 +87,37 @@ fn names(message: &str, key: &str) -> bool {
 /// `(replace this, with this, key the error must name)` on the paper's spec.
 const MALFORMED: &[(&str, &str, &str)] = &[
     // Unknown keys, at the top and in every table.
-    ("id = \"F8Stall-v0\"", "id = \"F8Stall-v0\"\nbogus_key = 1", "bogus_key"),
+    (
+        "id = \"F8Stall-v0\"",
+        "id = \"F8Stall-v0\"\nbogus_key = 1",
+        "bogus_key",
+    ),
     ("[recovery]", "[recovry]", "recovry"),
-    ("kind = \"ideal\"", "kind = \"ideal\"\nstiffness = 3.0", "stiffness"),
-    ("kind = \"ideal\"", "kind = \"ideal\"\ntau_s = 0.05", "actuator.tau_s"),
-    ("kind = \"ideal\"", "kind = \"lag\"\ntau_s = 0.05\nbandwidth = 2", "bandwidth"),
-    ("alpha_deg = [10.0, 35.0]", "alpha_deg = [10.0, 35.0]\nspeed = [0, 1]", "speed"),
-    ("alpha_deg = 60.0", "alpha_deg = 60.0\naltitude_m = 5", "altitude_m"),
+    (
+        "kind = \"ideal\"",
+        "kind = \"ideal\"\nstiffness = 3.0",
+        "stiffness",
+    ),
+    (
+        "kind = \"ideal\"",
+        "kind = \"ideal\"\ntau_s = 0.05",
+        "actuator.tau_s",
+    ),
+    (
+        "kind = \"ideal\"",
+        "kind = \"lag\"\ntau_s = 0.05\nbandwidth = 2",
+        "bandwidth",
+    ),
+    (
+        "alpha_deg = [10.0, 35.0]",
+        "alpha_deg = [10.0, 35.0]\nspeed = [0, 1]",
+        "speed",
+    ),
+    (
+        "alpha_deg = 60.0",
+        "alpha_deg = 60.0\naltitude_m = 5",
+        "altitude_m",
+    ),
     ("band_deg = 1.0", "band_deg = 1.0\nwhat = 2", "what"),
     // Wrong types.
     ("dt_s = 0.01", "dt_s = \"fast\"", "dt_s"),
@@ -93,10 +129,22 @@ const MALFORMED: &[(&str, &str, &str)] = &[
     ("model = \"affine\"", "model = 1", "model"),
     ("kind = \"ideal\"", "kind = \"hydraulic\"", "actuator.kind"),
     ("kind = \"ideal\"", "kind = \"lag\"", "actuator.tau_s"),
-    ("kind = \"ideal\"", "kind = \"lag\"\ntau_s = \"slow\"", "tau_s"),
-    ("alpha_deg = [10.0, 35.0]", "alpha_deg = [10.0]", "alpha_deg"),
+    (
+        "kind = \"ideal\"",
+        "kind = \"lag\"\ntau_s = \"slow\"",
+        "tau_s",
+    ),
+    (
+        "alpha_deg = [10.0, 35.0]",
+        "alpha_deg = [10.0]",
+        "alpha_deg",
+    ),
     ("alpha_deg = [10.0, 35.0]", "alpha_deg = \"x\"", "alpha_deg"),
-    ("tolerance_deg = 0.1", "tolerance_deg = [0.1]", "tolerance_deg"),
+    (
+        "tolerance_deg = 0.1",
+        "tolerance_deg = [0.1]",
+        "tolerance_deg",
+    ),
     // Values out of range, every validated one.
     ("id = \"F8Stall-v0\"", "id = \"  \"", "id"),
     ("dt_s = 0.01", "dt_s = 0.0", "dt_s"),
@@ -106,32 +154,96 @@ const MALFORMED: &[(&str, &str, &str)] = &[
     ("substeps = 1", "substeps = 0", "substeps"),
     ("horizon_s = 30.0", "horizon_s = 0.0", "horizon_s"),
     ("horizon_s = 30.0", "horizon_s = 0.001", "horizon_s"),
-    ("elevator_limit_deg = 25.0", "elevator_limit_deg = 0.0", "elevator_limit_deg"),
-    ("elevator_limit_deg = 25.0", "elevator_limit_deg = -25.0", "elevator_limit_deg"),
-    ("elevator_limit_deg = 25.0", "elevator_limit_deg = 90.0", "elevator_limit_deg"),
-    ("divergence_penalty = 100.0", "divergence_penalty = -1.0", "divergence_penalty"),
-    ("divergence_penalty = 100.0", "divergence_penalty = inf", "divergence_penalty"),
-    ("kind = \"ideal\"", "kind = \"lag\"\ntau_s = 0.0", "actuator.tau_s"),
-    ("kind = \"ideal\"", "kind = \"lag\"\ntau_s = -1.0", "actuator.tau_s"),
-    ("kind = \"ideal\"", "kind = \"lag\"\ntau_s = 0.001", "actuator.tau_s"),
+    (
+        "elevator_limit_deg = 25.0",
+        "elevator_limit_deg = 0.0",
+        "elevator_limit_deg",
+    ),
+    (
+        "elevator_limit_deg = 25.0",
+        "elevator_limit_deg = -25.0",
+        "elevator_limit_deg",
+    ),
+    (
+        "elevator_limit_deg = 25.0",
+        "elevator_limit_deg = 90.0",
+        "elevator_limit_deg",
+    ),
+    (
+        "divergence_penalty = 100.0",
+        "divergence_penalty = -1.0",
+        "divergence_penalty",
+    ),
+    (
+        "divergence_penalty = 100.0",
+        "divergence_penalty = inf",
+        "divergence_penalty",
+    ),
+    (
+        "kind = \"ideal\"",
+        "kind = \"lag\"\ntau_s = 0.0",
+        "actuator.tau_s",
+    ),
+    (
+        "kind = \"ideal\"",
+        "kind = \"lag\"\ntau_s = -1.0",
+        "actuator.tau_s",
+    ),
+    (
+        "kind = \"ideal\"",
+        "kind = \"lag\"\ntau_s = 0.001",
+        "actuator.tau_s",
+    ),
     (
         "kind = \"ideal\"",
         "kind = \"lag\"\ntau_s = 0.05\nrate_limit_deg_s = 0.0",
         "actuator.rate_limit_deg_s",
     ),
-    ("alpha_deg = [10.0, 35.0]", "alpha_deg = [35.0, 10.0]", "initial_state.alpha_deg"),
-    ("alpha_deg = [10.0, 35.0]", "alpha_deg = [10.0, 70.0]", "initial_state.alpha_deg"),
-    ("theta_deg = [-5.0, 5.0]", "theta_deg = [-inf, 5.0]", "initial_state.theta_deg"),
+    (
+        "alpha_deg = [10.0, 35.0]",
+        "alpha_deg = [35.0, 10.0]",
+        "initial_state.alpha_deg",
+    ),
+    (
+        "alpha_deg = [10.0, 35.0]",
+        "alpha_deg = [10.0, 70.0]",
+        "initial_state.alpha_deg",
+    ),
+    (
+        "theta_deg = [-5.0, 5.0]",
+        "theta_deg = [-inf, 5.0]",
+        "initial_state.theta_deg",
+    ),
     (
         "pitch_rate_deg_s = [-5.0, 5.0]",
         "pitch_rate_deg_s = [-5.0, nan]",
         "initial_state.pitch_rate_deg_s",
     ),
-    ("alpha_deg = 60.0", "alpha_deg = 0.0", "divergence.alpha_deg"),
-    ("theta_deg = 90.0", "theta_deg = -90.0", "divergence.theta_deg"),
-    ("pitch_rate_deg_s = 200.0", "pitch_rate_deg_s = 1.0", "initial_state.pitch_rate_deg_s"),
-    ("pitch_rate_deg_s = 200.0", "pitch_rate_deg_s = nan", "divergence.pitch_rate_deg_s"),
-    ("tolerance_deg = 0.1", "tolerance_deg = 0.0", "recovery.tolerance_deg"),
+    (
+        "alpha_deg = 60.0",
+        "alpha_deg = 0.0",
+        "divergence.alpha_deg",
+    ),
+    (
+        "theta_deg = 90.0",
+        "theta_deg = -90.0",
+        "divergence.theta_deg",
+    ),
+    (
+        "pitch_rate_deg_s = 200.0",
+        "pitch_rate_deg_s = 1.0",
+        "initial_state.pitch_rate_deg_s",
+    ),
+    (
+        "pitch_rate_deg_s = 200.0",
+        "pitch_rate_deg_s = nan",
+        "divergence.pitch_rate_deg_s",
+    ),
+    (
+        "tolerance_deg = 0.1",
+        "tolerance_deg = 0.0",
+        "recovery.tolerance_deg",
+    ),
     ("band_deg = 1.0", "band_deg = -1.0", "recovery.band_deg"),
 ];
 
@@ -166,13 +278,22 @@ fn overrides_replace_keys_and_reject_unknown_ones_by_name() {
         .with_overrides_json(r#"{"dt_s": 0.02, "model": "full", "recovery": {"band_deg": 2.0}}"#)
         .unwrap();
     assert_eq!((s.dt_s, s.model), (0.02, Model::Full));
-    assert_eq!(s.recovery, Recovery { band_deg: 2.0, ..paper.recovery });
+    assert_eq!(
+        s.recovery,
+        Recovery {
+            band_deg: 2.0,
+            ..paper.recovery
+        }
+    );
     let lag = paper
         .with_overrides_json(r#"{"actuator": {"kind": "lag", "tau_s": 0.1}}"#)
         .unwrap();
     assert_eq!(
         lag.actuator,
-        Actuator::Lag { tau_s: 0.1, rate_limit_deg_s: None }
+        Actuator::Lag {
+            tau_s: 0.1,
+            rate_limit_deg_s: None
+        }
     );
     assert_eq!(paper.with_overrides_json("{}").unwrap(), paper);
     for (overrides, key) in [
@@ -188,7 +309,10 @@ fn overrides_replace_keys_and_reject_unknown_ones_by_name() {
         (r#"{"elevator_limit_deg": 95}"#, "elevator_limit_deg"),
     ] {
         let e = paper.with_overrides_json(overrides).unwrap_err().0;
-        assert!(names(&e, key), "{overrides}: error does not name {key:?}: {e}");
+        assert!(
+            names(&e, key),
+            "{overrides}: error does not name {key:?}: {e}"
+        );
     }
     for bad in ["[1, 2]", "{", "3", ""] {
         assert!(paper.with_overrides_json(bad).is_err(), "{bad:?}");
@@ -200,7 +324,9 @@ fn initial_states_are_drawn_from_the_ranges_reproducibly() {
     let spec = EnvSpec::default();
     let draw = |seed| {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        (0..200).map(|_| spec.sample_initial_state(&mut rng)).collect::<Vec<_>>()
+        (0..200)
+            .map(|_| spec.sample_initial_state(&mut rng))
+            .collect::<Vec<_>>()
     };
     let a = draw(7);
     assert_eq!(a, draw(7));
@@ -215,7 +341,9 @@ fn initial_states_are_drawn_from_the_ranges_reproducibly() {
 #[test]
 fn divergence_is_any_bound_crossed_or_not_a_number() {
     let d = Divergence::default();
-    let s = |a: f64, t: f64, q: f64| f8_plant::PlantState::new(a.to_radians(), t.to_radians(), q.to_radians(), 0.0);
+    let s = |a: f64, t: f64, q: f64| {
+        f8_plant::PlantState::new(a.to_radians(), t.to_radians(), q.to_radians(), 0.0)
+    };
     assert!(!d.diverged(&s(59.0, 89.0, 199.0)));
     assert!(d.diverged(&s(61.0, 0.0, 0.0)));
     assert!(d.diverged(&s(0.0, -91.0, 0.0)));
@@ -224,32 +352,73 @@ fn divergence_is_any_bound_crossed_or_not_a_number() {
 }
 
 fn valid_specs() -> impl Strategy<Value = EnvSpec> {
-    let range = |lo: f64, hi: f64| (lo..hi, 0.0..(hi - lo)).prop_map(|(a, w): (f64, f64)| [a, (a + w).min(hi)]);
+    let range = |lo: f64, hi: f64| {
+        (lo..hi, 0.0..(hi - lo)).prop_map(move |(a, w): (f64, f64)| [a, (a + w).min(hi)])
+    };
     (
-        ("[a-zA-Z][a-zA-Z0-9_-]{0,20}", ".{0,40}", prop_oneof![Just(Model::Affine), Just(Model::Full)]),
-        (1e-4..0.1f64, 1..5u32, 1.0..100.0f64, 1.0..89.0f64, 0.0..1e3f64),
+        (
+            "[a-zA-Z][a-zA-Z0-9_-]{0,20}",
+            ".{0,40}",
+            prop_oneof![Just(Model::Affine), Just(Model::Full)],
+        ),
+        (
+            1e-4..0.1f64,
+            1..5u32,
+            1.0..100.0f64,
+            1.0..89.0f64,
+            0.0..1e3f64,
+        ),
         prop_oneof![
             Just(Actuator::Ideal),
-            (0.06..1.0f64, prop::option::of(1.0..500.0f64))
-                .prop_map(|(tau_s, rate_limit_deg_s)| Actuator::Lag { tau_s, rate_limit_deg_s }),
+            (0.06..1.0f64, prop::option::of(1.0..500.0f64)).prop_map(
+                |(tau_s, rate_limit_deg_s)| Actuator::Lag {
+                    tau_s,
+                    rate_limit_deg_s
+                }
+            ),
         ],
-        (range(-50.0, 50.0), range(-80.0, 80.0), range(-150.0, 150.0)),
-        (50.0..80.0f64, 80.0..180.0f64, 150.0..400.0f64, 1e-3..1.0f64, 0.5..5.0f64),
+        (range(-49.0, 49.0), range(-79.0, 79.0), range(-149.0, 149.0)),
+        (
+            50.0..80.0f64,
+            80.0..180.0f64,
+            150.0..400.0f64,
+            1e-3..1.0f64,
+            0.5..5.0f64,
+        ),
     )
-        .prop_map(|((id, description, model), (dt_s, substeps, horizon_s, limit, penalty), actuator, (a, t, q), (da, dth, dq, tol, band))| EnvSpec {
-            id,
-            description,
-            model,
-            dt_s,
-            substeps,
-            horizon_s,
-            elevator_limit_deg: limit,
-            divergence_penalty: penalty,
-            actuator,
-            initial_state: InitialState { alpha_deg: a, theta_deg: t, pitch_rate_deg_s: q },
-            divergence: Divergence { alpha_deg: da, theta_deg: dth, pitch_rate_deg_s: dq },
-            recovery: Recovery { tolerance_deg: tol, band_deg: band },
-        })
+        .prop_map(
+            |(
+                (id, description, model),
+                (dt_s, substeps, horizon_s, limit, penalty),
+                actuator,
+                (a, t, q),
+                (da, dth, dq, tol, band),
+            )| EnvSpec {
+                id,
+                description,
+                model,
+                dt_s,
+                substeps,
+                horizon_s,
+                elevator_limit_deg: limit,
+                divergence_penalty: penalty,
+                actuator,
+                initial_state: InitialState {
+                    alpha_deg: a,
+                    theta_deg: t,
+                    pitch_rate_deg_s: q,
+                },
+                divergence: Divergence {
+                    alpha_deg: da,
+                    theta_deg: dth,
+                    pitch_rate_deg_s: dq,
+                },
+                recovery: Recovery {
+                    tolerance_deg: tol,
+                    band_deg: band,
+                },
+            },
+        )
 }
 
 proptest! {

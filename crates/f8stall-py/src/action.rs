@@ -23,7 +23,11 @@ fn shape_str(shape: &[usize]) -> String {
         [n] => format!("({n},)"),
         _ => format!(
             "({})",
-            shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
+            shape
+                .iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
     }
 }
@@ -66,7 +70,10 @@ pub fn scalar(action: &Bound<'_, PyAny>) -> PyResult<f64> {
 fn one_element<T: numpy::Element + Copy>(a: &Bound<'_, PyArrayDyn<T>>) -> PyResult<T> {
     let shape = a.shape();
     if !(shape == [1] || shape.is_empty()) {
-        return Err(wrong_shape(shape, "(1,), the elevator command as a fraction of its limit"));
+        return Err(wrong_shape(
+            shape,
+            "(1,), the elevator command as a fraction of its limit",
+        ));
     }
     // SAFETY: the array holds exactly one element, which `data()` points at whatever
     // the strides; the GIL is held, so nothing writes it meanwhile.

@@ -99,7 +99,7 @@ impl StepRules {
 
     /// The observation: the state as float32, clipped into the Box (a diverged
     /// state lies outside it; a non-number becomes 0).
-    #[inline]
+    #[inline(always)]
     pub fn observe(&self, state: &PlantState, obs: &mut [f32]) {
         for (i, o) in obs.iter_mut().enumerate().take(self.obs_dim) {
             let v = state[i] as f32;
@@ -139,7 +139,8 @@ impl EnvCore {
             self.trace_alpha_deg.pop_front();
             self.trace_elevator_deg.pop_front();
         }
-        self.trace_alpha_deg.push_back(self.state[0].to_degrees() as f32);
+        self.trace_alpha_deg
+            .push_back(self.state[0].to_degrees() as f32);
         self.trace_elevator_deg
             .push_back(self.last_elevator_rad.to_degrees() as f32);
     }
@@ -170,7 +171,11 @@ impl EnvCore {
     }
 
     /// Start an episode at `state` (see `plant_state`); returns the observation.
-    fn reset<'py>(&mut self, py: Python<'py>, state: Vec<f64>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        state: Vec<f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         self.state = plant_state(&self.rules.spec, &state)?;
         self.recorder = Recorder::new(&self.rules.spec, &self.state);
         self.steps = 0;
@@ -184,9 +189,15 @@ impl EnvCore {
     }
 
     /// `(obs, reward, terminated, truncated, info)`.
-    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyTuple>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
         if !self.started {
-            return Err(PyRuntimeError::new_err("step() before reset(): call reset() first"));
+            return Err(PyRuntimeError::new_err(
+                "step() before reset(): call reset() first",
+            ));
         }
         if self.ended {
             return Err(PyRuntimeError::new_err(
@@ -202,7 +213,10 @@ impl EnvCore {
         let truncated = !t.diverged && self.steps >= self.horizon_steps;
         self.ended = t.diverged || truncated;
         let info = PyDict::new(py);
-        info.set_item(pyo3::intern!(py, "elevator_deg"), t.applied_rad.to_degrees())?;
+        info.set_item(
+            pyo3::intern!(py, "elevator_deg"),
+            t.applied_rad.to_degrees(),
+        )?;
         info.set_item(pyo3::intern!(py, "altitude_m"), self.recorder.altitude_m())?;
         if self.ended {
             add_metrics(&info, &self.recorder.finish())?;
@@ -223,7 +237,10 @@ impl EnvCore {
     }
 
     /// Recent `(alpha_deg, elevator_deg)` samples, oldest first.
-    fn trace<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
+    fn trace<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
         let a: Vec<f32> = self.trace_alpha_deg.iter().copied().collect();
         let e: Vec<f32> = self.trace_elevator_deg.iter().copied().collect();
         (PyArray1::from_vec(py, a), PyArray1::from_vec(py, e))

@@ -27,7 +27,10 @@ pub fn add_metrics(dict: &Bound<'_, PyDict>, m: &Metrics) -> PyResult<()> {
     dict.set_item(pyo3::intern!(py, "cost"), m.cost)?;
     dict.set_item(pyo3::intern!(py, "recovery_time_s"), m.recovery_time_s)?;
     dict.set_item(pyo3::intern!(py, "peak_alpha_deg"), m.peak_alpha_deg)?;
-    dict.set_item(pyo3::intern!(py, "time_above_stall_s"), m.time_above_stall_s)?;
+    dict.set_item(
+        pyo3::intern!(py, "time_above_stall_s"),
+        m.time_above_stall_s,
+    )?;
     dict.set_item(pyo3::intern!(py, "altitude_loss_m"), m.altitude_loss_m)?;
     dict.set_item(pyo3::intern!(py, "peak_elevator_deg"), m.peak_elevator_deg)?;
     dict.set_item(

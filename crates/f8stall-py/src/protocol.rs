@@ -76,7 +76,12 @@ pub fn envelope<'py>(
         }
     }
     // The scan flies alpha0 up to max_alpha0_deg: it must be a valid initial state.
-    plant_state(&spec.inner, PlantState::new(max_alpha0_deg.to_radians(), 0.0, 0.0, 0.0).xyz().as_slice())?;
+    plant_state(
+        &spec.inner,
+        PlantState::new(max_alpha0_deg.to_radians(), 0.0, 0.0, 0.0)
+            .xyz()
+            .as_slice(),
+    )?;
     let options = EnvelopeOptions {
         max_alpha0_deg,
         scan_step_deg,

@@ -21,13 +21,17 @@ impl Spec {
     /// The built-in spec `id` (one of `builtin_spec_ids()`).
     #[staticmethod]
     fn builtin(id: &str) -> PyResult<Spec> {
-        EnvSpec::builtin(id).map(|inner| Spec { inner }).map_err(value_error)
+        EnvSpec::builtin(id)
+            .map(|inner| Spec { inner })
+            .map_err(value_error)
     }
 
     /// A spec from the text of an `envs/*.toml` file.
     #[staticmethod]
     fn from_toml(text: &str) -> PyResult<Spec> {
-        EnvSpec::from_toml_str(text).map(|inner| Spec { inner }).map_err(value_error)
+        EnvSpec::from_toml_str(text)
+            .map(|inner| Spec { inner })
+            .map_err(value_error)
     }
 
     /// This spec with top-level keys replaced by those of a JSON object.

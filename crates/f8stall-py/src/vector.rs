@@ -6,13 +6,15 @@
 //! plant, and everything after the plant step is `EnvCore`'s own code
 //! (`StepRules::settle`), so sub-env i is bit for bit the single env given the same
 //! initial states and actions. The initial states are drawn in Python (from each
-//! sub-env's `np_random`, as the single env does) one episode ahead: `next_initial`
-//! is what a sub-env resets to next, and Python refills it whenever a step used it.
+//! sub-env's `np_random`, as the single env does) some episodes ahead into a queue
+//! per sub-env, which Python tops up whenever a step emptied it.
 
 use f8_plant::batch::{Batch, BatchOutputs};
 use f8_plant::{Metrics, PlantState, Recorder, StepOutput};
-use numpy::{PyArray1, PyArray2, PyArrayMethods};
-use pyo3::exceptions::PyValueError;
+use std::collections::VecDeque;
+
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray3};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -24,25 +26,24 @@ use crate::spec::{plant_state, Spec};
 /// Sub-envs per thread below which one thread does the whole step.
 const MIN_CHUNK: usize = 1024;
 
-/// One sub-env's bookkeeping besides its plant state.
-#[derive(Debug, Clone)]
-struct Sub {
-    recorder: Recorder,
-    steps: usize,
-    /// NEXT_STEP mode: the sub-env ended at the last step and resets at this one.
-    pending_reset: bool,
-    next_initial: PlantState,
-}
-
 /// A contiguous run of sub-envs, stepped by one thread: their plants as an
-/// `f8_plant::batch::Batch` (bit for bit `Plant::step` per plant).
+/// `f8_plant::batch::Batch` (bit for bit `Plant::step` per plant), the rest of each
+/// sub-env's bookkeeping beside it, one array per field (the step's post pass
+/// streams through them).
 #[derive(Debug, Clone)]
 struct Chunk {
     batch: Batch,
     start: Batch,
     quad: BatchOutputs,
     commands: Vec<f64>,
-    subs: Vec<Sub>,
+    recorders: Vec<Recorder>,
+    steps: Vec<usize>,
+    /// NEXT_STEP mode: the sub-env ended at the last step and resets at this one.
+    pending_reset: Vec<bool>,
+    /// The initial states of each sub-env's next episodes, drawn ahead in Python.
+    queues: Vec<VecDeque<PlantState>>,
+    /// How many of `queues` are empty.
+    empty_queues: usize,
 }
 
 #[pyclass(module = "f8stall._native")]
@@ -65,7 +66,6 @@ struct StepOut<'a> {
     elevator_deg: &'a mut [f64],
     altitude_m: &'a mut [f64],
     stepped: &'a mut [bool],
-    consumed: &'a mut [bool],
 }
 
 /// What ended this step: sub-env index, its metrics and its last observation.
@@ -74,15 +74,56 @@ struct Ended {
     index: Vec<usize>,
     metrics: Vec<Metrics>,
     final_obs: Vec<[f32; 4]>,
+    /// Sub-envs whose queue of initial states ran empty.
+    hungry: Vec<usize>,
 }
 
 impl Chunk {
-    fn reset_one(&mut self, rules: &StepRules, j: usize) {
-        let sub = &mut self.subs[j];
-        self.batch.set(j, &sub.next_initial);
-        sub.recorder = Recorder::new(&rules.spec, &sub.next_initial);
-        sub.steps = 0;
-        sub.pending_reset = false;
+    fn new(rules: &StepRules, m: usize) -> Chunk {
+        let batch = Batch::new(rules.plant, m);
+        Chunk {
+            start: batch.clone(),
+            batch,
+            quad: BatchOutputs::default(),
+            commands: vec![0.0; m],
+            recorders: vec![Recorder::new(&rules.spec, &PlantState::zeros()); m],
+            steps: vec![0; m],
+            pending_reset: vec![false; m],
+            queues: vec![VecDeque::new(); m],
+            empty_queues: m,
+        }
+    }
+
+    fn reset_to(&mut self, rules: &StepRules, j: usize, state: &PlantState) {
+        self.batch.set(j, state);
+        self.recorders[j] = Recorder::new(&rules.spec, state);
+        self.steps[j] = 0;
+        self.pending_reset[j] = false;
+    }
+
+    /// Reset sub-env `j` to the next state of its queue (never empty: `step` checks);
+    /// true when that emptied the queue.
+    fn reset_from_queue(&mut self, rules: &StepRules, j: usize) -> bool {
+        let state = self.queues[j]
+            .pop_front()
+            .expect("step() checked the queues");
+        self.reset_to(rules, j, &state);
+        let emptied = self.queues[j].is_empty();
+        self.empty_queues += emptied as usize;
+        emptied
+    }
+
+    fn push(&mut self, j: usize, states: Vec<PlantState>) {
+        if states.is_empty() {
+            return;
+        }
+        self.empty_queues -= self.queues[j].is_empty() as usize;
+        self.queues[j].extend(states);
+    }
+
+    fn clear_queue(&mut self, j: usize) {
+        self.empty_queues += !self.queues[j].is_empty() as usize;
+        self.queues[j].clear();
     }
 
     /// Step every sub-env of the chunk; `offset` is the index of its first.
@@ -100,14 +141,15 @@ impl Chunk {
             *c = rules.command(a);
         }
         self.start.clone_from(&self.batch);
-        self.batch.step_with_quadratures(&self.commands, &mut self.quad);
+        self.batch
+            .step_with_quadratures(&self.commands, &mut self.quad);
         let mut ended = Ended::default();
-        for j in 0..self.subs.len() {
+        for j in 0..self.steps.len() {
             let obs = &mut out.obs[j * d..(j + 1) * d];
-            out.consumed[j] = false;
-            if self.subs[j].pending_reset {
-                self.reset_one(rules, j);
-                out.consumed[j] = true;
+            if self.pending_reset[j] {
+                if self.reset_from_queue(rules, j) {
+                    ended.hungry.push(offset + j);
+                }
                 rules.observe(&self.batch.get(j), obs);
                 out.reward[j] = 0.0;
                 out.terminated[j] = false;
@@ -122,29 +164,30 @@ impl Chunk {
                 cost: self.quad.cost[j],
                 altitude_change_m: self.quad.altitude_change_m[j],
             };
-            let sub = &mut self.subs[j];
-            let t = rules.settle(&self.start.get(j), self.commands[j], step, &mut sub.recorder);
-            sub.steps += 1;
-            let truncated = !t.diverged && sub.steps >= max_steps;
+            let recorder = &mut self.recorders[j];
+            let t = rules.settle(&self.start.get(j), self.commands[j], step, recorder);
+            self.steps[j] += 1;
+            let truncated = !t.diverged && self.steps[j] >= max_steps;
             rules.observe(&t.out.state, obs);
             out.reward[j] = t.reward;
             out.terminated[j] = t.diverged;
             out.truncated[j] = truncated;
             out.stepped[j] = true;
             out.elevator_deg[j] = t.applied_rad.to_degrees();
-            out.altitude_m[j] = sub.recorder.altitude_m();
+            out.altitude_m[j] = recorder.altitude_m();
             if t.diverged || truncated {
                 ended.index.push(offset + j);
-                ended.metrics.push(sub.recorder.finish());
+                ended.metrics.push(recorder.finish());
                 if same_step {
                     let mut last = [0f32; 4];
                     last[..d].copy_from_slice(obs);
                     ended.final_obs.push(last);
-                    self.reset_one(rules, j);
-                    out.consumed[j] = true;
+                    if self.reset_from_queue(rules, j) {
+                        ended.hungry.push(offset + j);
+                    }
                     rules.observe(&self.batch.get(j), obs);
                 } else {
-                    sub.pending_reset = true;
+                    self.pending_reset[j] = true;
                 }
             }
         }
@@ -164,17 +207,23 @@ impl VectorCore {
     }
 
     fn state(&self, i: usize) -> PlantState {
-        self.chunks[i / self.chunk_len].batch.get(i % self.chunk_len)
+        self.chunks[i / self.chunk_len]
+            .batch
+            .get(i % self.chunk_len)
     }
 
     fn run(&mut self, out: StepOut<'_>) -> Ended {
         let (rules, actions) = (&self.rules, &self.actions);
-        let (max_steps, same_step, chunk_len, d) =
-            (self.max_steps, self.same_step, self.chunk_len, rules.obs_dim);
+        let (max_steps, same_step, chunk_len, d) = (
+            self.max_steps,
+            self.same_step,
+            self.chunk_len,
+            rules.obs_dim,
+        );
         let mut parts = Vec::with_capacity(self.chunks.len());
         let mut rest = out;
         for (k, chunk) in self.chunks.iter_mut().enumerate() {
-            let m = chunk.subs.len();
+            let m = chunk.steps.len();
             let (obs, obs_rest) = rest.obs.split_at_mut(m * d);
             let (reward, reward_rest) = rest.reward.split_at_mut(m);
             let (terminated, terminated_rest) = rest.terminated.split_at_mut(m);
@@ -182,7 +231,6 @@ impl VectorCore {
             let (elevator_deg, elevator_rest) = rest.elevator_deg.split_at_mut(m);
             let (altitude_m, altitude_rest) = rest.altitude_m.split_at_mut(m);
             let (stepped, stepped_rest) = rest.stepped.split_at_mut(m);
-            let (consumed, consumed_rest) = rest.consumed.split_at_mut(m);
             let part = StepOut {
                 obs,
                 reward,
@@ -191,7 +239,6 @@ impl VectorCore {
                 elevator_deg,
                 altitude_m,
                 stepped,
-                consumed,
             };
             rest = StepOut {
                 obs: obs_rest,
@@ -201,7 +248,6 @@ impl VectorCore {
                 elevator_deg: elevator_rest,
                 altitude_m: altitude_rest,
                 stepped: stepped_rest,
-                consumed: consumed_rest,
             };
             let offset = k * chunk_len;
             parts.push((chunk, &actions[offset..offset + m], offset, part));
@@ -217,7 +263,11 @@ impl VectorCore {
                 let first = parts.next().expect("two chunks or more");
                 let handles: Vec<_> = parts.map(|p| scope.spawn(move || run(p))).collect();
                 let mut results = vec![run(first)];
-                results.extend(handles.into_iter().map(|h| h.join().expect("a chunk step panicked")));
+                results.extend(
+                    handles
+                        .into_iter()
+                        .map(|h| h.join().expect("a chunk step panicked")),
+                );
                 results
             })
         };
@@ -226,6 +276,7 @@ impl VectorCore {
             ended.index.extend(r.index);
             ended.metrics.extend(r.metrics);
             ended.final_obs.extend(r.final_obs);
+            ended.hungry.extend(r.hungry);
         }
         ended
     }
@@ -247,13 +298,27 @@ fn scatter<'py, T: numpy::Element + Copy>(
 
 /// The metrics of the sub-envs in `index`, as N-long arrays (recovery_time_s NaN
 /// where there is none).
-fn metrics_arrays<'py>(py: Python<'py>, n: usize, index: &[usize], m: &[Metrics]) -> PyResult<Bound<'py, PyDict>> {
+fn metrics_arrays<'py>(
+    py: Python<'py>,
+    n: usize,
+    index: &[usize],
+    m: &[Metrics],
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let f = |g: fn(&Metrics) -> f64| scatter(py, n, 0.0, index, m.iter().map(g));
-    d.set_item(METRIC_NAMES[0], scatter(py, n, false, index, m.iter().map(|x| x.recovered)))?;
-    d.set_item(METRIC_NAMES[1], scatter(py, n, false, index, m.iter().map(|x| x.diverged)))?;
+    d.set_item(
+        METRIC_NAMES[0],
+        scatter(py, n, false, index, m.iter().map(|x| x.recovered)),
+    )?;
+    d.set_item(
+        METRIC_NAMES[1],
+        scatter(py, n, false, index, m.iter().map(|x| x.diverged)),
+    )?;
     d.set_item(METRIC_NAMES[2], f(|x| x.cost))?;
-    d.set_item(METRIC_NAMES[3], f(|x| x.recovery_time_s.unwrap_or(f64::NAN)))?;
+    d.set_item(
+        METRIC_NAMES[3],
+        f(|x| x.recovery_time_s.unwrap_or(f64::NAN)),
+    )?;
     d.set_item(METRIC_NAMES[4], f(|x| x.peak_alpha_deg))?;
     d.set_item(METRIC_NAMES[5], f(|x| x.time_above_stall_s))?;
     d.set_item(METRIC_NAMES[6], f(|x| x.altitude_loss_m))?;
@@ -272,37 +337,27 @@ impl VectorCore {
     /// spec's horizon); `same_step`: autoreset in the step that ends an episode
     /// (else in the next one, gymnasium's default).
     #[new]
-    fn new(spec: &Spec, num_envs: usize, max_steps: usize, same_step: bool) -> PyResult<VectorCore> {
+    fn new(
+        spec: &Spec,
+        num_envs: usize,
+        max_steps: usize,
+        same_step: bool,
+    ) -> PyResult<VectorCore> {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs = 0: must be at least 1"));
         }
         if max_steps == 0 {
-            return Err(PyValueError::new_err("max_episode_steps = 0: must be at least 1"));
+            return Err(PyValueError::new_err(
+                "max_episode_steps = 0: must be at least 1",
+            ));
         }
         let rules = StepRules::new(&spec.inner);
-        let zero = PlantState::zeros();
         let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
         let n_chunks = (num_envs / MIN_CHUNK).clamp(1, threads);
         let chunk_len = num_envs.div_ceil(n_chunks);
-        let sub = Sub {
-            recorder: Recorder::new(&rules.spec, &zero),
-            steps: 0,
-            pending_reset: false,
-            next_initial: zero,
-        };
         let chunks = (0..num_envs)
             .step_by(chunk_len)
-            .map(|first| {
-                let m = chunk_len.min(num_envs - first);
-                let batch = Batch::new(rules.plant, m);
-                Chunk {
-                    start: batch.clone(),
-                    batch,
-                    quad: BatchOutputs::default(),
-                    commands: vec![0.0; m],
-                    subs: vec![sub.clone(); m],
-                }
-            })
+            .map(|first| Chunk::new(&rules, chunk_len.min(num_envs - first)))
             .collect();
         Ok(VectorCore {
             rules,
@@ -315,18 +370,74 @@ impl VectorCore {
         })
     }
 
-    /// What sub-env `i` resets to next (validated as `reset` states are).
-    fn set_next_initial(&mut self, i: usize, state: Vec<f64>) -> PyResult<()> {
-        let (k, j) = self.locate(i)?;
-        self.chunks[k].subs[j].next_initial = plant_state(&self.rules.spec, &state)?;
+    /// Append initial states to the queues: `states[r]` (shape `(k, 3)` or `(k, 4)`,
+    /// validated as `reset` states are) to sub-env `indices[r]`'s.
+    fn push_initial_states(
+        &mut self,
+        indices: Vec<usize>,
+        states: PyReadonlyArray3<'_, f64>,
+    ) -> PyResult<()> {
+        let s = states.as_array();
+        if s.shape()[0] != indices.len() {
+            return Err(PyValueError::new_err(format!(
+                "{} index(es) for {} blocks of states",
+                indices.len(),
+                s.shape()[0]
+            )));
+        }
+        let mut parsed = Vec::with_capacity(indices.len());
+        for (r, &i) in indices.iter().enumerate() {
+            let loc = self.locate(i)?;
+            let block = (0..s.shape()[1])
+                .map(|k| {
+                    let row: Vec<f64> = s.slice(numpy::ndarray::s![r, k, ..]).to_vec();
+                    plant_state(&self.rules.spec, &row)
+                })
+                .collect::<PyResult<Vec<_>>>()?;
+            parsed.push((loc, block));
+        }
+        for ((k, j), block) in parsed {
+            self.chunks[k].push(j, block);
+        }
         Ok(())
     }
 
-    /// Reset sub-env `i` to `state` now (read the observation with `observations`).
-    fn reset_env(&mut self, i: usize, state: Vec<f64>) -> PyResult<()> {
-        self.set_next_initial(i, state)?;
+    /// Checks a state as `reset_env` would, changing nothing.
+    fn check_state(&self, state: Vec<f64>) -> PyResult<()> {
+        plant_state(&self.rules.spec, &state).map(|_| ())
+    }
+
+    /// Forget sub-env `i`'s queued initial states (it was seeded anew).
+    fn clear_queue(&mut self, i: usize) -> PyResult<()> {
         let (k, j) = self.locate(i)?;
-        self.chunks[k].reset_one(&self.rules, j);
+        self.chunks[k].clear_queue(j);
+        Ok(())
+    }
+
+    /// Queued initial states of sub-env `i`.
+    fn queue_len(&self, i: usize) -> PyResult<usize> {
+        let (k, j) = self.locate(i)?;
+        Ok(self.chunks[k].queues[j].len())
+    }
+
+    /// Reset sub-env `i` now: to `state`, or to the next of its queue when None.
+    #[pyo3(signature = (i, state = None))]
+    fn reset_env(&mut self, i: usize, state: Option<Vec<f64>>) -> PyResult<()> {
+        let (k, j) = self.locate(i)?;
+        match state {
+            Some(values) => {
+                let s = plant_state(&self.rules.spec, &values)?;
+                self.chunks[k].reset_to(&self.rules, j, &s);
+            }
+            None => {
+                if self.chunks[k].queues[j].is_empty() {
+                    return Err(PyRuntimeError::new_err(format!(
+                        "sub-env {i} has no initial state queued"
+                    )));
+                }
+                let _ = self.chunks[k].reset_from_queue(&self.rules, j);
+            }
+        }
         Ok(())
     }
 
@@ -337,24 +448,41 @@ impl VectorCore {
         // SAFETY: freshly allocated, C-contiguous, not yet shared.
         let slice = unsafe { obs.as_slice_mut() }.expect("a new array is contiguous");
         for i in 0..self.n {
-            self.rules.observe(&self.state(i), &mut slice[i * d..(i + 1) * d]);
+            self.rules
+                .observe(&self.state(i), &mut slice[i * d..(i + 1) * d]);
         }
         obs
     }
 
     /// The plant states, (N, 4) float64.
     fn states<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        let rows: Vec<Vec<f64>> = (0..self.n).map(|i| self.state(i).as_slice().to_vec()).collect();
+        let rows: Vec<Vec<f64>> = (0..self.n)
+            .map(|i| self.state(i).as_slice().to_vec())
+            .collect();
         PyArray2::from_vec2(py, &rows).expect("rows of 4")
     }
 
     /// Step every sub-env. Returns `(obs, rewards, terminated, truncated,
-    /// elevator_deg, altitude_m, stepped, consumed, ended)` where `stepped` masks the
-    /// sub-envs that stepped (not reset) this call, `consumed` those whose
-    /// `next_initial` was used, and `ended` is None or `(mask, metrics, final_obs)`.
+    /// elevator_deg, altitude_m, stepped, hungry, ended)` where `stepped` masks the
+    /// sub-envs that stepped (not reset) this call, `hungry` lists those whose queue
+    /// of initial states ran empty, and `ended` is None or `(mask, metrics, final_obs)`.
     #[allow(clippy::type_complexity)]
-    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
         action::batch(actions, &mut self.actions)?;
+        // Every sub-env may reset in this step: each needs a state queued.
+        for (k, chunk) in self.chunks.iter().enumerate() {
+            if chunk.empty_queues > 0 {
+                let j = chunk.queues.iter().position(|q| q.is_empty()).unwrap_or(0);
+                return Err(PyRuntimeError::new_err(format!(
+                    "sub-env {} has no initial state queued: reset() the vector env first",
+                    k * self.chunk_len + j
+                )));
+            }
+        }
         let (n, d) = (self.n, self.rules.obs_dim);
         let obs = unsafe { PyArray2::<f32>::new(py, [n, d], false) };
         let reward = unsafe { PyArray1::<f64>::new(py, [n], false) };
@@ -363,7 +491,6 @@ impl VectorCore {
         let elevator_deg = unsafe { PyArray1::<f64>::new(py, [n], false) };
         let altitude_m = unsafe { PyArray1::<f64>::new(py, [n], false) };
         let stepped = unsafe { PyArray1::<bool>::new(py, [n], false) };
-        let consumed = unsafe { PyArray1::<bool>::new(py, [n], false) };
         let ended = {
             // SAFETY: the arrays were just allocated here (C-contiguous, unshared) and
             // every element is written by `run` before Python sees them.
@@ -376,7 +503,6 @@ impl VectorCore {
                     elevator_deg: elevator_deg.as_slice_mut().expect("contiguous"),
                     altitude_m: altitude_m.as_slice_mut().expect("contiguous"),
                     stepped: stepped.as_slice_mut().expect("contiguous"),
-                    consumed: consumed.as_slice_mut().expect("contiguous"),
                 }
             };
             let this = &mut *self;
@@ -389,11 +515,17 @@ impl VectorCore {
             let metrics = metrics_arrays(py, n, &ended.index, &ended.metrics)?;
             let final_obs: Py<PyAny> = if self.same_step {
                 let rows: Vec<Vec<f32>> = ended.final_obs.iter().map(|o| o[..d].to_vec()).collect();
-                PyArray2::from_vec2(py, &rows).expect("rows of obs_dim").into_any().unbind()
+                PyArray2::from_vec2(py, &rows)
+                    .expect("rows of obs_dim")
+                    .into_any()
+                    .unbind()
             } else {
                 py.None()
             };
-            (mask, metrics, final_obs).into_pyobject(py)?.into_any().unbind()
+            (mask, metrics, final_obs)
+                .into_pyobject(py)?
+                .into_any()
+                .unbind()
         };
         (
             obs,
@@ -403,7 +535,7 @@ impl VectorCore {
             elevator_deg,
             altitude_m,
             stepped,
-            consumed,
+            PyArray1::from_vec(py, ended.hungry.iter().map(|&i| i as i64).collect()),
             ended_py,
         )
             .into_pyobject(py)

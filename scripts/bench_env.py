@@ -1,0 +1,122 @@
+"""Side-by-side speed of F8Stall-v0 against Gymnasium's own envs, in one run.
+
+1. ``env.step`` of ``gymnasium.make("F8Stall-v0")`` against ``gymnasium.make("Pendulum-v1")``
+   (both with gymnasium.make's wrappers, a fixed action so sampling is not timed, reset
+   when an episode ends).
+2. Plant steps per second of the native vector env,
+   ``gymnasium.make_vec("F8Stall-v0", num_envs=N, vectorization_mode="vector_entry_point")``,
+   against Gymnasium's ``CartPoleVectorEnv`` made the same way, at N = 1, 64, 4096
+   (fixed actions; both autoreset).
+
+Each measurement is repeated ``--rounds`` times, alternating the two envs, and the
+best round of each is kept (the machine's other load only ever slows a round down).
+
+    .venv/bin/python scripts/bench_env.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import f8stall  # noqa: F401  (registers F8Stall-v0)
+
+
+def time_single(env_id: str, action: np.ndarray, steps: int) -> float:
+    """Seconds per env.step."""
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    step = env.step
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = step(action)
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    env.close()
+    return elapsed / steps
+
+
+def time_vector(env_id: str, num_envs: int, action: np.ndarray, steps: int) -> float:
+    """Plant steps per second (sub-env steps, num_envs per call)."""
+    env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point")
+    env.reset(seed=0)
+    step = env.step
+    for _ in range(min(steps, 10)):  # warm-up
+        step(action)
+    start = time.perf_counter()
+    for _ in range(steps):
+        step(action)
+    elapsed = time.perf_counter() - start
+    env.close()
+    return num_envs * steps / elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--single-steps", type=int, default=30_000)
+    parser.add_argument("--plant-steps", type=int, default=2_000_000, help="per vector measurement")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 4096])
+    args = parser.parse_args()
+
+    print(
+        f"python {platform.python_version()}, gymnasium {gym.__version__}, "
+        f"numpy {np.__version__}, {os.cpu_count()} cpus, "
+        f"load average {os.getloadavg()[0]:.2f} at start"
+    )
+    rows = []
+
+    f8_action = np.array([0.1], dtype=np.float32)
+    pendulum_action = np.array([0.5], dtype=np.float32)
+    f8_s, pendulum_s = [], []
+    for _ in range(args.rounds):
+        f8_s.append(time_single("F8Stall-v0", f8_action, args.single_steps))
+        pendulum_s.append(time_single("Pendulum-v1", pendulum_action, args.single_steps))
+    f8_best, pendulum_best = min(f8_s), min(pendulum_s)
+    rows.append(
+        (
+            "env.step, us per step",
+            "F8Stall-v0 vs Pendulum-v1",
+            f"{f8_best * 1e6:.2f}",
+            f"{pendulum_best * 1e6:.2f}",
+            pendulum_best / f8_best,
+        )
+    )
+
+    for n in args.sizes:
+        steps = max(20, args.plant_steps // n)
+        f8_rates, cartpole_rates = [], []
+        f8_actions = np.zeros((n, 1), dtype=np.float32)
+        cartpole_actions = np.ones(n, dtype=np.int64)
+        for _ in range(args.rounds):
+            f8_rates.append(time_vector("F8Stall-v0", n, f8_actions, steps))
+            cartpole_rates.append(time_vector("CartPole-v1", n, cartpole_actions, steps))
+        f8_best, cartpole_best = max(f8_rates), max(cartpole_rates)
+        rows.append(
+            (
+                f"vector, N = {n}, M plant steps/s",
+                "F8Stall-v0 vs CartPole-v1",
+                f"{f8_best / 1e6:.3f}",
+                f"{cartpole_best / 1e6:.3f}",
+                f8_best / cartpole_best,
+            )
+        )
+
+    print(f"load average {os.getloadavg()[0]:.2f} at end, best of {args.rounds} rounds\n")
+    header = ("measure", "envs", "F8Stall", "reference", "ratio (F8 faster by)")
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(4)]
+    print(" | ".join(h.ljust(w) for h, w in zip(header, [*widths, 0], strict=False)))
+    print("-|-".join("-" * w for w in [*widths, len(header[4])]))
+    for row in rows:
+        cells = [str(c).ljust(w) for c, w in zip(row[:4], widths, strict=True)]
+        print(" | ".join([*cells, f"{row[4]:.1f}x"]))
+
+
+if __name__ == "__main__":
+    main()
