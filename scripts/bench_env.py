@@ -27,41 +27,55 @@ import numpy as np
 import f8stall  # noqa: F401  (registers F8Stall-v0)
 
 
-def time_single(env_id: str, action: np.ndarray, steps: int) -> float:
+def run_for(step, reset, seconds: float) -> tuple[int, float]:
+    """Calls ``step`` (and ``reset`` when it says the episode ended) in batches of
+    100 until ``seconds`` have passed; returns (calls, elapsed seconds)."""
+    calls = 0
+    start = time.perf_counter()
+    while True:
+        for _ in range(100):
+            if step():
+                reset()
+        calls += 100
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds:
+            return calls, elapsed
+
+
+def time_single(env_id: str, action: np.ndarray, seconds: float) -> float:
     """Seconds per env.step."""
     env = gym.make(env_id)
     env.reset(seed=0)
-    step = env.step
-    start = time.perf_counter()
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = step(action)
-        if terminated or truncated:
-            env.reset()
-    elapsed = time.perf_counter() - start
+
+    def step() -> bool:
+        _, _, terminated, truncated, _ = env.step(action)
+        return terminated or truncated
+
+    calls, elapsed = run_for(step, env.reset, seconds)
     env.close()
-    return elapsed / steps
+    return elapsed / calls
 
 
-def time_vector(env_id: str, num_envs: int, action: np.ndarray, steps: int) -> float:
-    """Plant steps per second (sub-env steps, num_envs per call)."""
+def time_vector(env_id: str, num_envs: int, action: np.ndarray, seconds: float) -> float:
+    """Plant steps per second (sub-env steps, num_envs per call); both vector envs
+    autoreset themselves."""
     env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point")
     env.reset(seed=0)
-    step = env.step
-    for _ in range(min(steps, 10)):  # warm-up
-        step(action)
-    start = time.perf_counter()
-    for _ in range(steps):
-        step(action)
-    elapsed = time.perf_counter() - start
+
+    def step() -> bool:
+        env.step(action)
+        return False
+
+    step()  # warm-up
+    calls, elapsed = run_for(step, env.reset, seconds)
     env.close()
-    return num_envs * steps / elapsed
+    return num_envs * calls / elapsed
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--single-steps", type=int, default=30_000)
-    parser.add_argument("--plant-steps", type=int, default=2_000_000, help="per vector measurement")
+    parser.add_argument("--seconds", type=float, default=0.5, help="per measurement")
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 4096])
     args = parser.parse_args()
 
@@ -76,8 +90,8 @@ def main() -> None:
     pendulum_action = np.array([0.5], dtype=np.float32)
     f8_s, pendulum_s = [], []
     for _ in range(args.rounds):
-        f8_s.append(time_single("F8Stall-v0", f8_action, args.single_steps))
-        pendulum_s.append(time_single("Pendulum-v1", pendulum_action, args.single_steps))
+        f8_s.append(time_single("F8Stall-v0", f8_action, args.seconds))
+        pendulum_s.append(time_single("Pendulum-v1", pendulum_action, args.seconds))
     f8_best, pendulum_best = min(f8_s), min(pendulum_s)
     rows.append(
         (
@@ -90,13 +104,12 @@ def main() -> None:
     )
 
     for n in args.sizes:
-        steps = max(20, args.plant_steps // n)
         f8_rates, cartpole_rates = [], []
         f8_actions = np.zeros((n, 1), dtype=np.float32)
         cartpole_actions = np.ones(n, dtype=np.int64)
         for _ in range(args.rounds):
-            f8_rates.append(time_vector("F8Stall-v0", n, f8_actions, steps))
-            cartpole_rates.append(time_vector("CartPole-v1", n, cartpole_actions, steps))
+            f8_rates.append(time_vector("F8Stall-v0", n, f8_actions, args.seconds))
+            cartpole_rates.append(time_vector("CartPole-v1", n, cartpole_actions, args.seconds))
         f8_best, cartpole_best = max(f8_rates), max(cartpole_rates)
         rows.append(
             (

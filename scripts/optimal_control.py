@@ -23,21 +23,18 @@ envelope. The same limit without the box is reported beside it.
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import tomllib
+from common import COST_GRID_DEG, PAPER_ALPHA0_DEG, ROOT, write_json_atomically
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER_ALPHA0_DEG = (25.69, 25.99, 27.0, 30.0, 35.0)
 Q_WEIGHT, R_WEIGHT = 0.25, 1.0
+STATE_DECIMATION = 10
 
 
 # ---------------------------------------------------------------------------------------
@@ -46,7 +43,13 @@ Q_WEIGHT, R_WEIGHT = 0.25, 1.0
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--spec", type=Path, default=ROOT / "envs" / "F8Stall-v0.toml")
-    p.add_argument("--alpha0-deg", type=float, nargs="+", default=list(PAPER_ALPHA0_DEG))
+    p.add_argument(
+        "--alpha0-deg",
+        type=float,
+        nargs="+",
+        default=sorted({*PAPER_ALPHA0_DEG, *COST_GRID_DEG}),
+        help="initial alpha0s, deg (the table's and the report's cost grid)",
+    )
     p.add_argument(
         "--horizon-s", type=float, default=None, help="optimisation horizon T (the spec's: 30 s)"
     )
@@ -298,19 +301,6 @@ def feasibility_limit(ocp: Transcription, resolution_deg: float, guess: np.ndarr
     }
 
 
-def write_json_atomically(path: Path, payload: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(payload, f, indent=1)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def main(argv: list[str] | None = None) -> dict:
     args = parse_args(argv)
     spec = args.spec_table
@@ -339,13 +329,16 @@ def main(argv: list[str] | None = None) -> dict:
             _, j_numpy = fly_numpy(alpha0, sol["U"], dt_s)
             entry["cost"] = sol["cost"]
             entry["cost_numpy_replay"] = j_numpy
-            if check is not None:
+            if check is not None and alpha0_deg in PAPER_ALPHA0_DEG:
                 longer = check.solve(alpha0, check.resample(ocp, sol))
                 entry["cost_check_horizon"] = longer["cost"] if longer["feasible"] else None
+            # u* in full (the report flies it through the plant again); the states
+            # every 0.1 s, for reference.
             entry["elevator_rad"] = sol["U"].tolist()
-            entry["alpha_rad"] = sol["X"][0].tolist()
-            entry["theta_rad"] = sol["X"][1].tolist()
-            entry["pitch_rate_rad_s"] = sol["X"][2].tolist()
+            entry["states_every"] = STATE_DECIMATION
+            entry["alpha_rad"] = np.round(sol["X"][0, ::STATE_DECIMATION], 9).tolist()
+            entry["theta_rad"] = np.round(sol["X"][1, ::STATE_DECIMATION], 9).tolist()
+            entry["pitch_rate_rad_s"] = np.round(sol["X"][2, ::STATE_DECIMATION], 9).tolist()
             print(
                 f"alpha0 {alpha0_deg:6.2f} deg: J* = {sol['cost']:.8f} "
                 f"(numpy replay {j_numpy:.8f}, T={args.check_horizon_s or '-'} s: "
@@ -361,6 +354,15 @@ def main(argv: list[str] | None = None) -> dict:
     if not args.no_limit:
         if guess is None:
             raise SystemExit("the feasibility limit needs a solved alpha0 to start from")
+        # Continuation towards the limit: a warm start near it keeps the max-alpha0 NLP
+        # to a few dozen iterations.
+        near = guess
+        for alpha0_deg in (36.0, 37.0, 37.5, 38.0):
+            if alpha0_deg > max(args.alpha0_deg):
+                sol = ocp.solve(math.radians(alpha0_deg), near)
+                if sol["feasible"]:
+                    near = sol["w"]
+        guess = near
         limit = feasibility_limit(ocp, args.limit_resolution_deg, guess)
         print(
             f"feasibility limit: {limit['alpha0_deg']:.2f} deg "

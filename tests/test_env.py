@@ -312,3 +312,16 @@ def test_render_without_a_mode_warns():
     env.reset(seed=0)
     with pytest.warns(UserWarning, match="render_mode"):
         assert env.unwrapped.render() is None
+
+
+def test_render_human_opens_a_window_where_there_is_one(monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # a display without a screen
+    env = gym.make("F8Stall-v0", render_mode="human")
+    assert env.unwrapped.metadata["render_fps"] == 100  # real time at dt = 0.01 s
+    env.unwrapped.metadata["render_fps"] = 10_000  # keep the test fast
+    env.reset(options={"alpha0_deg": 20.0})
+    for _ in range(5):
+        env.step(np.zeros(1, dtype=np.float32))
+    assert env.unwrapped._window is not None
+    env.close()
+    assert env.unwrapped._window is None

@@ -39,11 +39,15 @@ def actions_for(rng, n):
     return rng.uniform(-1.3, 1.3, size=(n, 1)).astype(np.float32)
 
 
+@pytest.mark.parametrize("env_id", ["F8Stall-v0", "F8StallLag-v0"])
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
-def test_sub_env_i_is_the_single_env_with_seed_plus_i(mode):
+def test_sub_env_i_is_the_single_env_with_seed_plus_i(env_id, mode):
     kwargs = {"horizon_s": 0.5, "initial_state": {"alpha_deg": [30.0, 58.0]}}
-    vec = make_vec(autoreset_mode=mode, **kwargs)
-    singles = [F8StallEnv(**kwargs) for _ in range(N)]
+    vec = gym.make_vec(
+        env_id, num_envs=N, vectorization_mode="vector_entry_point", autoreset_mode=mode, **kwargs
+    )
+    vec.unwrapped.draws_ahead = 3  # several refills of the queued initial states
+    singles = [F8StallEnv(env_id, **kwargs) for _ in range(N)]
     seed = 123
     vobs, _ = vec.reset(seed=seed)
     for i, env in enumerate(singles):

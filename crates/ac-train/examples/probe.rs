@@ -8,7 +8,7 @@ fn main() {
     let config = args.get(1).filter(|s| !s.is_empty()).map_or_else(TrainConfig::default, |p| TrainConfig::from_path(p.as_ref()).unwrap());
     let spec = args.get(2).map_or_else(EnvSpec::default, |p| EnvSpec::from_path(p.as_ref()).unwrap());
     let t0 = std::time::Instant::now();
-    let mut trainer = Trainer::new(&spec, &config, 0).unwrap();
+    let mut trainer = Trainer::new(&spec, &config, std::env::var("AC_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(0)).unwrap();
     println!("pretrain {:?} {:.1}s", trainer.training.pretrain, t0.elapsed().as_secs_f64());
     trainer.train(|t, r| {
         let p = t.policy();

@@ -44,8 +44,11 @@ pub struct SamplingConfig {
     /// ... up to this time into the trajectory, s (the rest, near trim, still carries the
     /// costate back to the sampled states).
     pub sample_until_s: f64,
-    /// A trajectory is cut where |alpha| leaves this bound, deg: the action network
-    /// learns nothing from departed states.
+    /// A trajectory is cut where |alpha| passes the top of the cycle's initial range by
+    /// this, deg ...
+    pub domain_margin_deg: f64,
+    /// ... or this bound, deg: neither network learns from departed states, where the
+    /// critic could only extrapolate.
     pub domain_alpha_deg: f64,
     /// A trajectory is recoverable (its states give critic targets) when it ends with
     /// |alpha|, |theta| (deg) and |q| (deg/s) within this and never left the domain.
@@ -61,6 +64,7 @@ impl Default for SamplingConfig {
             rollout_s: 8.0,
             sample_every_steps: 10,
             sample_until_s: 4.0,
+            domain_margin_deg: 2.0,
             domain_alpha_deg: 42.0,
             recovered_within_deg: 1.0,
         }
@@ -201,6 +205,7 @@ impl TrainConfig {
         }
         positive("sampling.recovered_within_deg", s.recovered_within_deg)?;
         positive("sampling.sample_until_s", s.sample_until_s)?;
+        positive("sampling.domain_margin_deg", s.domain_margin_deg)?;
         if !(s.alpha0_max_deg.is_finite() && s.alpha0_max_deg > 0.0 && s.alpha0_max_deg < s.domain_alpha_deg) {
             return Err(format!(
                 "sampling.alpha0_max_deg = {}: must be positive and below sampling.domain_alpha_deg = {}",

@@ -120,16 +120,16 @@ impl Trainer {
         let (p, k) = problem.lqr();
         // Costate scale: |P x| for x at the input scales.
         let critic_scale = (0..n)
-            .map(|i| (0..n).map(|j| (p[(i, j)] * input_scale[j]).powi(2)).sum::<f64>().sqrt())
+            .map(|i| (0..n).map(|j| (p[(i, j)] * input_scale[j]).powi(2)).sum::<f64>().sqrt() * std::env::var("AC_CS").ok().and_then(|v| v.parse::<f64>().ok()).unwrap_or(1.0))
             .collect();
         let mut rng = cycle_rng(seed, 0);
         let [a1, a2] = config.network.action_hidden;
         let [c1, c2] = config.network.critic_hidden;
         // Both networks carry the discrete LQR solution as their fixed linear term and are
         // flat at trim: near trim the policy is the optimal -K_d x whatever the fits do.
-        let mut action = Network::new([n, a1, a2, 1], input_scale.clone(), vec![limit], Origin::Flat, 0.1, &mut rng);
+        let mut action = Network::new([n, a1, a2, 1], input_scale.clone(), vec![limit], Origin::Flat, std::env::var("AC_G").ok().and_then(|v| v.parse().ok()).unwrap_or(0.1), &mut rng);
         action.linear = (0..n).map(|j| -k[j]).collect();
-        let mut critic = Network::new([n, c1, c2, n], input_scale, critic_scale, Origin::Flat, 0.1, &mut rng);
+        let mut critic = Network::new([n, c1, c2, n], input_scale, critic_scale, Origin::Flat, std::env::var("AC_G").ok().and_then(|v| v.parse().ok()).unwrap_or(0.1), &mut rng);
         critic.linear = (0..n * n).map(|i| p[(i / n, i % n)]).collect();
 
         let mut trainer = Trainer {
@@ -217,8 +217,7 @@ impl Trainer {
     /// spec's ranges; the elevator at neutral.
     fn initial_states(&self, rng: &mut ChaCha8Rng) -> Vec<PlantState> {
         let s = &self.spec.initial_state;
-        let lo = s.alpha_deg[0];
-        let hi = s.alpha_deg[1].max(self.config.sampling.alpha0_max_deg);
+        let (lo, hi) = self.alpha0_range_deg();
         let m = self.config.sampling.trajectories;
         let mut draw = |r: [f64; 2]| r[0] + (r[1] - r[0]) * rng.random::<f64>();
         (0..m)
@@ -231,9 +230,34 @@ impl Trainer {
             .collect()
     }
 
+    /// The initial alpha range of the next cycle, deg: up to the envelope so far plus
+    /// the margin (continuation), at most up to `alpha0_max_deg`.
+    pub fn alpha0_range_deg(&self) -> (f64, f64) {
+        let sampling = &self.config.sampling;
+        let lo = self.spec.initial_state.alpha_deg[0];
+        let mut hi = self.spec.initial_state.alpha_deg[1].max(sampling.alpha0_max_deg);
+        let reached = match self.training.history.last() {
+            Some(r) => r.envelope_deg,
+            None => Some(self.training.pretrain.envelope_deg),
+        };
+        if let (true, Some(e)) = (sampling.envelope_margin_deg > 0.0, reached) {
+            hi = hi.min(e + sampling.envelope_margin_deg);
+        }
+        (lo, hi.max(lo))
+    }
+
+    /// Trajectories are cut where |alpha| passes the top of the initial range by
+    /// `domain_margin_deg`, or `domain_alpha_deg`: the critic knows nothing beyond.
+    fn alpha_bound_rad(&self) -> f64 {
+        let sampling = &self.config.sampling;
+        (self.alpha0_range_deg().1 + sampling.domain_margin_deg)
+            .min(sampling.domain_alpha_deg)
+            .to_radians()
+    }
+
     fn fly<A: ActionLaw + ?Sized>(&self, action: &A, x0: &PlantState) -> Rollout {
         let steps = (self.config.sampling.rollout_s / self.spec.dt_s).round() as usize;
-        let bound = self.config.sampling.domain_alpha_deg.to_radians();
+        let bound = self.alpha_bound_rad();
         let divergence = self.spec.divergence;
         rollout(&self.problem.dynamics, action, x0, steps, |x| {
             x[0].abs() > bound || divergence.diverged(x)

@@ -2,15 +2,58 @@
 //!
 //! `cargo bench -p f8-plant --bench step`. The paper's setting: affine model, ideal
 //! elevator, dt 0.01 s, no substeps; the state is a typical stall-recovery state.
+//!
+//! Timed in the benchmark thread's CPU time, not wall time: the figures are then the
+//! plant's own cost even on a machine shared with other jobs (a descheduled thread
+//! accrues none; cache sharing still shows).
 
 use std::hint::black_box;
 use std::time::Duration;
 
+use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use f8_plant::batch::{Batch, BatchOutputs};
 use f8_plant::{Actuator, Elevator, EnvSpec, Model, Plant, PlantState};
 
 const BATCH: usize = 4096;
+
+/// CPU time of the calling thread, in ns, formatted as criterion formats durations.
+struct ThreadCpuTime(WallTime);
+
+fn thread_cpu_ns() -> u64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid timespec for the call to fill in.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
+    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
+}
+
+impl Measurement for ThreadCpuTime {
+    type Intermediate = u64;
+    type Value = u64;
+
+    fn start(&self) -> u64 {
+        thread_cpu_ns()
+    }
+    fn end(&self, start: u64) -> u64 {
+        thread_cpu_ns() - start
+    }
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+    fn zero(&self) -> u64 {
+        0
+    }
+    fn to_f64(&self, value: &u64) -> f64 {
+        *value as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        self.0.formatter()
+    }
+}
 
 fn plants() -> [(&'static str, Plant); 3] {
     let paper = EnvSpec::default().plant();
@@ -39,22 +82,22 @@ fn plants() -> [(&'static str, Plant); 3] {
     ]
 }
 
-fn single(c: &mut Criterion) {
+fn single(c: &mut Criterion<ThreadCpuTime>) {
     let state = PlantState::new(0.45, -0.05, 0.1, 0.02);
     let command = -0.08;
     let mut g = c.benchmark_group("single");
     g.throughput(Throughput::Elements(1));
     for (name, plant) in plants() {
         g.bench_function(format!("next_state/{name}"), |b| {
-            b.iter(|| black_box(plant).next_state(black_box(&state), black_box(command)))
+            b.iter(|| black_box(&plant).next_state(black_box(&state), black_box(command)))
         });
     }
     let plant = EnvSpec::default().plant();
     g.bench_function("step/affine", |b| {
-        b.iter(|| black_box(plant).step(black_box(&state), black_box(command)))
+        b.iter(|| black_box(&plant).step(black_box(&state), black_box(command)))
     });
     g.bench_function("step_with_sensitivities/affine", |b| {
-        b.iter(|| black_box(plant).step_with_sensitivities(black_box(&state), black_box(command)))
+        b.iter(|| black_box(&plant).step_with_sensitivities(black_box(&state), black_box(command)))
     });
     g.finish();
 }
@@ -72,7 +115,7 @@ fn batch_of(plant: Plant) -> (Batch, Vec<f64>) {
     (batch, commands)
 }
 
-fn batch(c: &mut Criterion) {
+fn batch(c: &mut Criterion<ThreadCpuTime>) {
     let mut g = c.benchmark_group("batch4096");
     g.throughput(Throughput::Elements(BATCH as u64));
     for (name, plant) in plants() {
@@ -110,6 +153,7 @@ fn batch(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default()
+        .with_measurement(ThreadCpuTime(WallTime))
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(3));
     targets = single, batch

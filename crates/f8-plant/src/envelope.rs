@@ -76,7 +76,8 @@ pub fn envelope(
     }
     let islands_deg = (fail + 1..=n).map(grid).filter(|&a| recovers(a)).collect();
     Envelope {
-        alpha0_deg: (lo / options.resolution_deg).floor() * options.resolution_deg,
+        // Divided, not multiplied, by the grid count: 27.15, not 27.150000000000002.
+        alpha0_deg: (lo / options.resolution_deg).floor() / options.resolution_deg.recip(),
         first_failure_deg: Some(hi),
         islands_deg,
     }

@@ -44,7 +44,7 @@ impl Model {
     ///
     /// The polynomials are grouped as balanced sums of short products rather than
     /// written term by term: a single plant's RK4 step is a chain of four of these,
-    /// so their dependency depth, not their operation count, sets its speed.
+    /// so their dependency depth, as much as their operation count, sets its speed.
     #[inline(always)]
     pub fn derivative_scalar(self, alpha: f64, theta: f64, q: f64, u: f64) -> (f64, f64, f64) {
         let a2 = alpha * alpha;
@@ -54,19 +54,14 @@ impl Model {
         // -4.208 a - 0.396 q - 20.967 u - 0.47 a^2 - 3.564 a^3
         let q_linear = (-0.396 * q - 20.967 * u) - 4.208 * alpha;
         let q_cubic = a2 * (0.47 + 3.564 * alpha);
-        let theta_dot = q;
         if self == Model::Full {
             // + 0.28 a^2 u + 0.47 a u^2 + 0.63 u^3 and + 6.265 a^2 u + 46 a u^2 + 61.4 u^3
             let u2 = u * u;
             let alpha_u = (0.28 * a2) * u + u2 * (0.47 * alpha + 0.63 * u);
             let q_u = (6.265 * a2) * u + u2 * (46.0 * alpha + 61.4 * u);
-            (
-                (linear + cubic) + alpha_u,
-                theta_dot,
-                (q_linear - q_cubic) + q_u,
-            )
+            ((linear + cubic) + alpha_u, q, (q_linear - q_cubic) + q_u)
         } else {
-            (linear + cubic, theta_dot, q_linear - q_cubic)
+            (linear + cubic, q, q_linear - q_cubic)
         }
     }
 

@@ -25,7 +25,7 @@ pub(crate) struct Substep {
 
 /// `zdot`; without the lag the elevator is held (its rate is not even formed).
 #[inline(always)]
-pub(crate) fn ode<const LAG: bool>(model: Model, lag: Lag, z: &Z, c: f64) -> Z {
+fn ode<const LAG: bool>(model: Model, lag: Lag, z: &Z, c: f64) -> Z {
     let (a, t, q) = model.derivative_scalar(z[0], z[1], z[2], z[3]);
     let e = if LAG { lag.rate(z[3], c) } else { 0.0 };
     [a, t, q, e]

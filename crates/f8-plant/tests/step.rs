@@ -229,3 +229,43 @@ fn substeps_converge_to_the_flow() {
     assert!(err(1) > 0.0);
     assert!(err(10) < err(1) * 1e-3, "{} vs {}", err(10), err(1));
 }
+
+/// The classic RK4 on `Model::derivative` and the lag's `udot`, written plainly.
+fn textbook_rk4(p: &Plant, s: &PlantState, command: f64) -> PlantState {
+    let c = p.elevator.saturate(command);
+    let f = |z: &PlantState| {
+        let x = p.model.derivative(&z.xyz(), z[3]);
+        PlantState::new(x[0], x[1], x[2], p.elevator.rate(z[3], c).0)
+    };
+    let h = p.dt_s / p.substeps as f64;
+    let mut z = *s;
+    if !p.elevator.has_lag() {
+        z[3] = c;
+    }
+    for _ in 0..p.substeps {
+        let k1 = f(&z);
+        let k2 = f(&(z + k1 * (h / 2.0)));
+        let k3 = f(&(z + k2 * (h / 2.0)));
+        let k4 = f(&(z + k3 * h));
+        z += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+    }
+    z
+}
+
+proptest! {
+    /// The fast kernel is RK4 on the documented model (to rounding).
+    #[test]
+    fn next_state_is_textbook_rk4(
+        model in models(), n in substeps(), kind in 0..3usize, (a, t, q) in aircraft(),
+        e in -0.4..0.4f64, command in -1.0..1.0f64,
+    ) {
+        let actuator = [Actuator::Ideal, lag(false), lag(true)][kind];
+        let p = plant(model, actuator, n);
+        let s = PlantState::new(a, t, q, e);
+        let fast = p.next_state(&s, command);
+        let plain = textbook_rk4(&p, &s, command);
+        for i in 0..4 {
+            prop_assert!(close(fast[i], plain[i], 1e-13), "component {i}: {} vs {}", fast[i], plain[i]);
+        }
+    }
+}
