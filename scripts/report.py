@@ -121,7 +121,11 @@ def sb3_controllers(runs_dir: Path) -> list[Controller]:
     """Every runs/<algo>/seed<k>/run.json with its model.zip."""
     import importlib
 
+    import torch
     from stable_baselines3.common.vec_env import VecNormalize
+
+    # Small batches: torch's thread pool only costs here (and 2 cores are shared).
+    torch.set_num_threads(1)
 
     sys.path.insert(0, str(ROOT / "scripts"))
     from train_sb3 import ALGORITHMS
@@ -519,7 +523,14 @@ def figure_alpha0(alpha0: float, flown: list[tuple[Controller, dict]], styles, p
     axes[4].barh(names, costs, color=colors)
     for k, (_, r) in enumerate(flown):
         if not r["recovered"]:
-            axes[4].text(0, k, "  not recovered", va="center", fontsize=7)
+            axes[4].text(
+                0.01,
+                k,
+                "not recovered",
+                va="center",
+                fontsize=7,
+                transform=axes[4].get_yaxis_transform(),
+            )
     axes[4].set_xscale("log")
     axes[4].set_xlabel("J (recovered only)")
     axes[4].tick_params(axis="y", labelsize=7)

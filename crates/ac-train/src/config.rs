@@ -12,7 +12,8 @@ use crate::fit::{FitConfig, Optimizer};
 pub struct NetworkConfig {
     /// Hidden layer widths of the action network (the paper: 4, 4).
     pub action_hidden: [usize; 2],
-    /// Hidden layer widths of the critic (the paper: 6, 6).
+    /// Hidden layer widths of the critic (the paper: 6, 6; 8, 8 by default: with 6, 6
+    /// the critic's fit stalls in a local minimum for some seeds, see the README).
     pub critic_hidden: [usize; 2],
 }
 
@@ -20,7 +21,7 @@ impl Default for NetworkConfig {
     fn default() -> Self {
         NetworkConfig {
             action_hidden: [4, 4],
-            critic_hidden: [6, 6],
+            critic_hidden: [8, 8],
         }
     }
 }
@@ -104,7 +105,7 @@ pub struct DhpConfig {
 impl Default for DhpConfig {
     fn default() -> Self {
         DhpConfig {
-            cycles: 20,
+            cycles: 15,
             action_tolerance_deg: 0.02,
             critic_tolerance: 2e-3,
             trace_decay: 1.0,

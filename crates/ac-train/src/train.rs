@@ -120,16 +120,16 @@ impl Trainer {
         let (p, k) = problem.lqr();
         // Costate scale: |P x| for x at the input scales.
         let critic_scale = (0..n)
-            .map(|i| (0..n).map(|j| (p[(i, j)] * input_scale[j]).powi(2)).sum::<f64>().sqrt() * std::env::var("AC_CS").ok().and_then(|v| v.parse::<f64>().ok()).unwrap_or(1.0))
+            .map(|i| (0..n).map(|j| (p[(i, j)] * input_scale[j]).powi(2)).sum::<f64>().sqrt())
             .collect();
         let mut rng = cycle_rng(seed, 0);
         let [a1, a2] = config.network.action_hidden;
         let [c1, c2] = config.network.critic_hidden;
         // Both networks carry the discrete LQR solution as their fixed linear term and are
         // flat at trim: near trim the policy is the optimal -K_d x whatever the fits do.
-        let mut action = Network::new([n, a1, a2, 1], input_scale.clone(), vec![limit], Origin::Flat, std::env::var("AC_G").ok().and_then(|v| v.parse().ok()).unwrap_or(0.1), &mut rng);
+        let mut action = Network::new([n, a1, a2, 1], input_scale.clone(), vec![limit], Origin::Flat, 1.0, &mut rng);
         action.linear = (0..n).map(|j| -k[j]).collect();
-        let mut critic = Network::new([n, c1, c2, n], input_scale, critic_scale, Origin::Flat, std::env::var("AC_G").ok().and_then(|v| v.parse().ok()).unwrap_or(0.1), &mut rng);
+        let mut critic = Network::new([n, c1, c2, n], input_scale, critic_scale, Origin::Flat, 1.0, &mut rng);
         critic.linear = (0..n * n).map(|i| p[(i / n, i % n)]).collect();
 
         let mut trainer = Trainer {

@@ -158,7 +158,7 @@ fn every_builtin_spec_trains_with_the_right_network_sizes() {
         let file = trained(&spec, 2);
         let n = spec.plant().state_dim();
         assert_eq!(file.action.sizes, [n, 4, 4, 1], "{}", spec.id);
-        assert_eq!(file.critic.sizes, [n, 6, 6, n], "{}", spec.id);
+        assert_eq!(file.critic.sizes, [n, 8, 8, n], "{}", spec.id);
         let policy = Policy::from_file(file).unwrap();
         // |u| never above the limit, however far the state.
         let limit = spec.elevator_limit_deg.to_radians();

@@ -116,7 +116,13 @@ impl Plant {
     ) -> (Z, f64, f64) {
         let h = self.h();
         let lag = self.elevator.lag();
-        let mut z = Self::start::<LAG>(state, c);
+        let z = Self::start::<LAG>(state, c);
+        if self.substeps == 1 {
+            // The paper's setting, without the loop's bookkeeping.
+            let s = rk4::substep::<LAG, QUAD>(self.model, lag, z, c, h);
+            return (s.z, s.cost, s.altitude_m);
+        }
+        let mut z = z;
         let (mut cost, mut altitude) = (0.0, 0.0);
         for _ in 0..self.substeps {
             let s = rk4::substep::<LAG, QUAD>(self.model, lag, z, c, h);
