@@ -16,7 +16,9 @@ fn train(c: &mut Criterion) {
     let spec = EnvSpec::default();
     let config = TrainConfig::default();
     let mut group = c.benchmark_group("train");
-    group.sample_size(10).measurement_time(Duration::from_secs(60));
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(60));
     group.bench_function("train_default", |b| {
         b.iter(|| {
             let mut t = Trainer::new(&spec, &config, 0).unwrap();
@@ -38,7 +40,9 @@ fn command(c: &mut Criterion) {
     let third = GarrardJordan::third_order();
     let x = PlantState::new(0.5, -0.1, -0.4, 0.0);
     let mut group = c.benchmark_group("command");
-    group.bench_function("adaptive_critic", |b| b.iter(|| policy.command(black_box(&x))));
+    group.bench_function("adaptive_critic", |b| {
+        b.iter(|| policy.command(black_box(&x)))
+    });
     group.bench_function("third_order", |b| b.iter(|| third.command(black_box(&x))));
     group.finish();
 }

@@ -128,7 +128,9 @@ pub struct ProgressConfig {
 
 impl Default for ProgressConfig {
     fn default() -> Self {
-        ProgressConfig { envelope_step_deg: 0.25 }
+        ProgressConfig {
+            envelope_step_deg: 0.25,
+        }
     }
 }
 
@@ -177,19 +179,24 @@ fn at_least_one(key: &str, v: usize) -> Result<(), String> {
 
 impl TrainConfig {
     pub fn from_toml_str(text: &str) -> Result<TrainConfig, String> {
-        let c: TrainConfig = toml::from_str(text).map_err(|e| format!("malformed training config: {e}"))?;
+        let c: TrainConfig =
+            toml::from_str(text).map_err(|e| format!("malformed training config: {e}"))?;
         c.validate()?;
         Ok(c)
     }
 
     pub fn from_path(path: &Path) -> Result<TrainConfig, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read config {}: {e}", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read config {}: {e}", path.display()))?;
         TrainConfig::from_toml_str(&text).map_err(|e| format!("{}: {e}", path.display()))
     }
 
     pub fn validate(&self) -> Result<(), String> {
         let n = &self.network;
-        for (key, h) in [("network.action_hidden", n.action_hidden), ("network.critic_hidden", n.critic_hidden)] {
+        for (key, h) in [
+            ("network.action_hidden", n.action_hidden),
+            ("network.critic_hidden", n.critic_hidden),
+        ] {
             if h.contains(&0) || h.iter().any(|&w| w > 256) {
                 return Err(format!("{key} = {h:?}: widths must be in 1..=256"));
             }
@@ -207,7 +214,10 @@ impl TrainConfig {
         positive("sampling.recovered_within_deg", s.recovered_within_deg)?;
         positive("sampling.sample_until_s", s.sample_until_s)?;
         positive("sampling.domain_margin_deg", s.domain_margin_deg)?;
-        if !(s.alpha0_max_deg.is_finite() && s.alpha0_max_deg > 0.0 && s.alpha0_max_deg < s.domain_alpha_deg) {
+        if !(s.alpha0_max_deg.is_finite()
+            && s.alpha0_max_deg > 0.0
+            && s.alpha0_max_deg < s.domain_alpha_deg)
+        {
             return Err(format!(
                 "sampling.alpha0_max_deg = {}: must be positive and below sampling.domain_alpha_deg = {}",
                 s.alpha0_max_deg, s.domain_alpha_deg
@@ -218,18 +228,26 @@ impl TrainConfig {
         positive("dhp.action_tolerance_deg", d.action_tolerance_deg)?;
         positive("dhp.critic_tolerance", d.critic_tolerance)?;
         if !(0.0..=1.0).contains(&d.trace_decay) {
-            return Err(format!("dhp.trace_decay = {}: must be in [0, 1]", d.trace_decay));
+            return Err(format!(
+                "dhp.trace_decay = {}: must be in [0, 1]",
+                d.trace_decay
+            ));
         }
         at_least_one("dhp.action_iterations", d.action_iterations)?;
         if !(d.target_overshoot.is_finite() && d.target_overshoot >= 1.0) {
-            return Err(format!("dhp.target_overshoot = {}: must be at least 1", d.target_overshoot));
+            return Err(format!(
+                "dhp.target_overshoot = {}: must be at least 1",
+                d.target_overshoot
+            ));
         }
         positive("dhp.lag_command_weight", d.lag_command_weight)?;
         self.action_fit.validate("action_fit")?;
         self.critic_fit.validate("critic_fit")?;
         let e = self.progress.envelope_step_deg;
         if !(e.is_finite() && e >= 0.0) {
-            return Err(format!("progress.envelope_step_deg = {e}: must be >= 0 (0 turns the scan off)"));
+            return Err(format!(
+                "progress.envelope_step_deg = {e}: must be >= 0 (0 turns the scan off)"
+            ));
         }
         Ok(())
     }
@@ -242,7 +260,10 @@ mod tests {
     #[test]
     fn the_documented_file_is_the_default() {
         let text = include_str!("../../../configs/ac-train.toml");
-        assert_eq!(TrainConfig::from_toml_str(text).unwrap(), TrainConfig::default());
+        assert_eq!(
+            TrainConfig::from_toml_str(text).unwrap(),
+            TrainConfig::default()
+        );
     }
 
     #[test]

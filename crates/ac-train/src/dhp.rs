@@ -44,7 +44,8 @@ pub trait Dynamics {
 fn truncate(n: usize, dfdx: Matrix4<f64>, dfdu: Vector4<f64>) -> (Matrix4<f64>, Vector4<f64>) {
     let mut a = Matrix4::zeros();
     let mut b = Vector4::zeros();
-    a.view_mut((0, 0), (n, n)).copy_from(&dfdx.view((0, 0), (n, n)));
+    a.view_mut((0, 0), (n, n))
+        .copy_from(&dfdx.view((0, 0), (n, n)));
     b.rows_mut(0, n).copy_from(&dfdu.rows(0, n));
     (a, b)
 }
@@ -184,7 +185,11 @@ impl ActionLaw for LinearAction {
 }
 
 /// The policy's command and `du/dx`: zero where the clip is active.
-pub fn policy<A: ActionLaw + ?Sized>(action: &A, x: &PlantState, limit_rad: f64) -> (f64, Vector4<f64>) {
+pub fn policy<A: ActionLaw + ?Sized>(
+    action: &A,
+    x: &PlantState,
+    limit_rad: f64,
+) -> (f64, Vector4<f64>) {
     let (v, g) = action.preclip_with_gradient(x);
     if v.abs() < limit_rad {
         (v, g)
@@ -219,7 +224,13 @@ pub struct ActionSearch {
 
 /// Slope and Gauss-Newton curvature of `Q(u)` (the critic's Jacobian standing in for
 /// the Hessian of J).
-fn slope<D: Dynamics + ?Sized, C: Costate + ?Sized>(dynamics: &D, utility: &Utility, critic: &C, x: &PlantState, u: f64) -> (f64, f64) {
+fn slope<D: Dynamics + ?Sized, C: Costate + ?Sized>(
+    dynamics: &D,
+    utility: &Utility,
+    critic: &C,
+    x: &PlantState,
+    u: f64,
+) -> (f64, f64) {
     let t = dynamics.transition(x, u);
     let (lambda, jac) = critic.costate_with_jacobian(&t.next);
     let gradient = utility.du(u) + t.dfdu.dot(&lambda);
@@ -280,7 +291,13 @@ pub fn action_target<D: Dynamics + ?Sized, C: Costate + ?Sized>(
 }
 
 /// The paper's one-step critic target at `x` for the held action law.
-pub fn critic_target<D, C, A>(dynamics: &D, utility: &Utility, critic: &C, action: &A, x: &PlantState) -> Vector4<f64>
+pub fn critic_target<D, C, A>(
+    dynamics: &D,
+    utility: &Utility,
+    critic: &C,
+    action: &A,
+    x: &PlantState,
+) -> Vector4<f64>
 where
     D: Dynamics + ?Sized,
     C: Costate + ?Sized,
@@ -293,7 +310,14 @@ where
 }
 
 /// `dU/dx + dF/dx^T l + du/dx [dU/du + dF/du^T l]`.
-fn chain(utility: &Utility, x: &PlantState, u: f64, du_dx: &Vector4<f64>, t: &Transition, next: &Vector4<f64>) -> Vector4<f64> {
+fn chain(
+    utility: &Utility,
+    x: &PlantState,
+    u: f64,
+    du_dx: &Vector4<f64>,
+    t: &Transition,
+    next: &Vector4<f64>,
+) -> Vector4<f64> {
     let bracket = utility.du(u) + t.dfdu.dot(next);
     utility.dx(x) + t.dfdx.transpose() * next + du_dx * bracket
 }
@@ -312,7 +336,13 @@ pub struct Rollout {
 }
 
 /// Fly `action` from `x0` for `steps` intervals or until `stop(state)`.
-pub fn rollout<D, A>(dynamics: &D, action: &A, x0: &PlantState, steps: usize, stop: impl Fn(&PlantState) -> bool) -> Rollout
+pub fn rollout<D, A>(
+    dynamics: &D,
+    action: &A,
+    x0: &PlantState,
+    steps: usize,
+    stop: impl Fn(&PlantState) -> bool,
+) -> Rollout
 where
     D: Dynamics + ?Sized,
     A: ActionLaw + ?Sized,
@@ -342,7 +372,12 @@ where
 }
 
 /// DHP(beta) critic targets at `x_0 .. x_{N-1}` of a rollout.
-pub fn costate_targets<C: Costate + ?Sized>(rollout: &Rollout, utility: &Utility, critic: &C, beta: f64) -> Vec<Vector4<f64>> {
+pub fn costate_targets<C: Costate + ?Sized>(
+    rollout: &Rollout,
+    utility: &Utility,
+    critic: &C,
+    beta: f64,
+) -> Vec<Vector4<f64>> {
     let n = rollout.commands.len();
     let mut targets = vec![Vector4::zeros(); n];
     let mut chained = critic.costate(&rollout.states[n]);

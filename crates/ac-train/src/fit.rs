@@ -94,7 +94,10 @@ impl Default for FitConfig {
 impl FitConfig {
     pub fn validate(&self, section: &str) -> Result<(), String> {
         if !(self.lm_damping.is_finite() && self.lm_damping > 0.0) {
-            return Err(format!("{section}.lm_damping = {}: must be positive", self.lm_damping));
+            return Err(format!(
+                "{section}.lm_damping = {}: must be positive",
+                self.lm_damping
+            ));
         }
         if !(self.adam_learning_rate.is_finite() && self.adam_learning_rate > 0.0) {
             return Err(format!(
@@ -122,8 +125,8 @@ fn loss(net: &Network, data: &Dataset) -> f64 {
     let mut s = 0.0;
     for i in 0..data.len() {
         let y = prepared.forward(data.input(i));
-        for k in 0..data.n_out {
-            s += ((y[k] - data.target(i)[k]) / net.output_scale[k]).powi(2);
+        for ((y, t), scale) in y.iter().zip(data.target(i)).zip(&net.output_scale) {
+            s += ((y - t) / scale).powi(2);
         }
     }
     0.5 * s
@@ -133,7 +136,12 @@ fn rms(loss: f64, data: &Dataset) -> f64 {
     (2.0 * loss / (data.len() * data.n_out).max(1) as f64).sqrt()
 }
 
-pub fn fit<R: Rng + ?Sized>(net: &mut Network, data: &Dataset, config: &FitConfig, rng: &mut R) -> FitReport {
+pub fn fit<R: Rng + ?Sized>(
+    net: &mut Network,
+    data: &Dataset,
+    config: &FitConfig,
+    rng: &mut R,
+) -> FitReport {
     assert_eq!(net.inputs(), data.n_in);
     assert_eq!(net.outputs(), data.n_out);
     let before = loss(net, data);
@@ -175,7 +183,12 @@ fn normal_equations(net: &Network, data: &Dataset) -> (DMatrix<f64>, DVector<f64
     (jacobian.tr_mul(&jacobian), jacobian.tr_mul(&residual))
 }
 
-fn levenberg_marquardt(net: &mut Network, data: &Dataset, config: &FitConfig, mut current: f64) -> f64 {
+fn levenberg_marquardt(
+    net: &mut Network,
+    data: &Dataset,
+    config: &FitConfig,
+    mut current: f64,
+) -> f64 {
     let mut mu = config.lm_damping;
     let p = net.parameters();
     for _ in 0..config.lm_iterations {
@@ -216,7 +229,12 @@ fn levenberg_marquardt(net: &mut Network, data: &Dataset, config: &FitConfig, mu
     current
 }
 
-fn adam<R: Rng + ?Sized>(net: &mut Network, data: &Dataset, config: &FitConfig, rng: &mut R) -> f64 {
+fn adam<R: Rng + ?Sized>(
+    net: &mut Network,
+    data: &Dataset,
+    config: &FitConfig,
+    rng: &mut R,
+) -> f64 {
     let p = net.parameters();
     let (beta1, beta2, eps) = (0.9f64, 0.999f64, 1e-8);
     let mut m = vec![0.0; p];
@@ -246,7 +264,8 @@ fn adam<R: Rng + ?Sized>(net: &mut Network, data: &Dataset, config: &FitConfig, 
                 let g = grad[q] * inv;
                 m[q] = beta1 * m[q] + (1.0 - beta1) * g;
                 v[q] = beta2 * v[q] + (1.0 - beta2) * g * g;
-                net.weights[q] -= config.adam_learning_rate * (m[q] / c1) / ((v[q] / c2).sqrt() + eps);
+                net.weights[q] -=
+                    config.adam_learning_rate * (m[q] / c1) / ((v[q] / c2).sqrt() + eps);
             }
         }
     }
@@ -274,7 +293,14 @@ mod tests {
     fn both_optimisers_reduce_the_residual() {
         for optimizer in [Optimizer::LevenbergMarquardt, Optimizer::Adam] {
             let mut rng = ChaCha8Rng::seed_from_u64(1);
-            let mut net = Network::new([2, 8, 8, 2], vec![1.0; 2], vec![1.0; 2], Origin::Free, 1.0, &mut rng);
+            let mut net = Network::new(
+                [2, 8, 8, 2],
+                vec![1.0; 2],
+                vec![1.0; 2],
+                Origin::Free,
+                1.0,
+                &mut rng,
+            );
             let config = FitConfig {
                 optimizer,
                 lm_iterations: 100,
@@ -292,7 +318,14 @@ mod tests {
     #[test]
     fn normal_equations_match_the_weight_jacobian() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let net = Network::new([2, 3, 3, 2], vec![1.0; 2], vec![0.5, 2.0], Origin::Flat, 1.0, &mut rng);
+        let net = Network::new(
+            [2, 3, 3, 2],
+            vec![1.0; 2],
+            vec![0.5, 2.0],
+            Origin::Flat,
+            1.0,
+            &mut rng,
+        );
         let data = sine_data();
         let (jtj, jtr) = normal_equations(&net, &data);
         // The gradient of the loss by central differences is J^T r.
@@ -302,7 +335,11 @@ mod tests {
             a.weights[q] += h;
             b.weights[q] -= h;
             let fd = (loss(&a, &data) - loss(&b, &data)) / (2.0 * h);
-            assert!((fd - jtr[q]).abs() < 1e-5 * (1.0 + fd.abs()), "{q}: {fd} vs {}", jtr[q]);
+            assert!(
+                (fd - jtr[q]).abs() < 1e-5 * (1.0 + fd.abs()),
+                "{q}: {fd} vs {}",
+                jtr[q]
+            );
         }
         assert!((&jtj - jtj.transpose()).norm() < 1e-12 * jtj.norm());
     }

@@ -44,7 +44,9 @@ impl Costate for CriticNet {
 
     fn costate_with_jacobian(&self, x: &PlantState) -> (Vector4<f64>, Matrix4<f64>) {
         let n = self.0.network().inputs();
-        let (y, jac) = self.0.forward_with_input_jacobian(&input(self.0.network(), x)[..n]);
+        let (y, jac) = self
+            .0
+            .forward_with_input_jacobian(&input(self.0.network(), x)[..n]);
         let mut l = Vector4::zeros();
         l.as_mut_slice()[..n].copy_from_slice(&y);
         let mut j = Matrix4::zeros();
@@ -65,7 +67,9 @@ impl ActionLaw for ActionNet {
 
     fn preclip_with_gradient(&self, x: &PlantState) -> (f64, Vector4<f64>) {
         let n = self.0.network().inputs();
-        let (y, jac) = self.0.forward_with_input_jacobian(&input(self.0.network(), x)[..n]);
+        let (y, jac) = self
+            .0
+            .forward_with_input_jacobian(&input(self.0.network(), x)[..n]);
         let mut g = Vector4::zeros();
         g.as_mut_slice()[..n].copy_from_slice(&jac[..n]);
         (y[0], g)

@@ -117,7 +117,9 @@ impl Network {
         fill(l.w1, l.h1, l.n);
         fill(l.w2, l.h2, l.h1);
         fill(l.w3, l.m, l.h2);
-        weights[l.w3..l.b3].iter_mut().for_each(|w| *w *= output_gain);
+        weights[l.w3..l.b3]
+            .iter_mut()
+            .for_each(|w| *w *= output_gain);
         Network {
             sizes,
             input_scale,
@@ -168,12 +170,24 @@ impl Network {
                 l.m
             ));
         }
-        for (name, v) in [("input_scale", &self.input_scale), ("output_scale", &self.output_scale)] {
-            if let Some((i, s)) = v.iter().enumerate().find(|(_, s)| !(s.is_finite() && **s > 0.0)) {
+        for (name, v) in [
+            ("input_scale", &self.input_scale),
+            ("output_scale", &self.output_scale),
+        ] {
+            if let Some((i, s)) = v
+                .iter()
+                .enumerate()
+                .find(|(_, s)| !(s.is_finite() && **s > 0.0))
+            {
                 return Err(format!("{name}[{i}] = {s}: must be positive and finite"));
             }
         }
-        if let Some((i, w)) = self.weights.iter().enumerate().find(|(_, w)| !w.is_finite()) {
+        if let Some((i, w)) = self
+            .weights
+            .iter()
+            .enumerate()
+            .find(|(_, w)| !w.is_finite())
+        {
             return Err(format!("weights[{i}] = {w}: not a finite number"));
         }
         if self.linear.len() != l.m * l.n {
@@ -241,7 +255,11 @@ impl Network {
         let l = Layout::of(self.sizes);
         let w = &self.weights;
         debug_assert_eq!(x.len(), l.n);
-        let z0: Vec<f64> = x.iter().zip(&self.input_scale).map(|(x, s)| x / s).collect();
+        let z0: Vec<f64> = x
+            .iter()
+            .zip(&self.input_scale)
+            .map(|(x, s)| x / s)
+            .collect();
         let h1: Vec<f64> = (0..l.h1)
             .map(|i| {
                 let row = &w[l.w1 + i * l.n..l.w1 + (i + 1) * l.n];
@@ -320,11 +338,19 @@ impl Network {
         let (h1, h2) = (&zero.h1, &zero.h2);
         let g1: Vec<f64> = h1.iter().map(|h| 1.0 - h * h).collect();
         let g2: Vec<f64> = h2.iter().map(|h| 1.0 - h * h).collect();
-        let z: Vec<f64> = x.iter().zip(&self.input_scale).map(|(x, s)| x / s).collect();
+        let z: Vec<f64> = x
+            .iter()
+            .zip(&self.input_scale)
+            .map(|(x, s)| x / s)
+            .collect();
         // f'(0) x = s W3 (g2 .* (W2 (g1 .* (W1 z)))): e = W1 z, d = g1 .* e, f = W2 d.
-        let e: Vec<f64> = (0..l.h1).map(|i| dot(&w[l.w1 + i * l.n..l.w1 + (i + 1) * l.n], &z)).collect();
+        let e: Vec<f64> = (0..l.h1)
+            .map(|i| dot(&w[l.w1 + i * l.n..l.w1 + (i + 1) * l.n], &z))
+            .collect();
         let d: Vec<f64> = (0..l.h1).map(|i| g1[i] * e[i]).collect();
-        let f: Vec<f64> = (0..l.h2).map(|j| dot(&w[l.w2 + j * l.h1..l.w2 + (j + 1) * l.h1], &d)).collect();
+        let f: Vec<f64> = (0..l.h2)
+            .map(|j| dot(&w[l.w2 + j * l.h1..l.w2 + (j + 1) * l.h1], &d))
+            .collect();
         let mut jac = vec![0.0; l.m * l.total];
         for k in 0..l.m {
             let row = &mut jac[k * l.total..(k + 1) * l.total];
@@ -460,7 +486,9 @@ mod tests {
         let input_scale = (0..sizes[0]).map(|i| 0.3 + 0.2 * i as f64).collect();
         let output_scale = (0..sizes[3]).map(|k| 0.5 + k as f64).collect();
         let mut n = Network::new(sizes, input_scale, output_scale, origin, 1.0, &mut rng);
-        n.linear = (0..sizes[0] * sizes[3]).map(|i| 0.1 * i as f64 - 0.2).collect();
+        n.linear = (0..sizes[0] * sizes[3])
+            .map(|i| 0.1 * i as f64 - 0.2)
+            .collect();
         // Non-zero biases, so that the bias paths are exercised too.
         for w in n.weights.iter_mut() {
             *w += 0.1 * (2.0 * rng.random::<f64>() - 1.0);
@@ -501,7 +529,10 @@ mod tests {
                 for k in 0..sizes[3] {
                     let fd = (fp[k] - fm[k]) / (2.0 * h);
                     let an = jx[k * sizes[0] + c];
-                    assert!((fd - an).abs() < 1e-7 * (1.0 + an.abs()), "dy{k}/dx{c}: {an} vs {fd}");
+                    assert!(
+                        (fd - an).abs() < 1e-7 * (1.0 + an.abs()),
+                        "dy{k}/dx{c}: {an} vs {fd}"
+                    );
                 }
             }
             let p = n.parameters();
@@ -513,7 +544,10 @@ mod tests {
                 for k in 0..sizes[3] {
                     let fd = (fp[k] - fm[k]) / (2.0 * h);
                     let an = jw[k * p + q];
-                    assert!((fd - an).abs() < 1e-7 * (1.0 + an.abs()), "dy{k}/dw{q}: {an} vs {fd}");
+                    assert!(
+                        (fd - an).abs() < 1e-7 * (1.0 + an.abs()),
+                        "dy{k}/dw{q}: {an} vs {fd}"
+                    );
                 }
             }
         }

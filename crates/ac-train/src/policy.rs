@@ -91,7 +91,10 @@ impl PolicyFile {
     /// Every inconsistency between the parts of a file, named.
     pub fn validate(&self) -> Result<(), String> {
         if self.schema != SCHEMA {
-            return Err(format!("schema = {:?}: not an ac-train policy (expected {SCHEMA:?})", self.schema));
+            return Err(format!(
+                "schema = {:?}: not an ac-train policy (expected {SCHEMA:?})",
+                self.schema
+            ));
         }
         if self.schema_version != SCHEMA_VERSION {
             return Err(format!(
@@ -101,8 +104,12 @@ impl PolicyFile {
         }
         self.spec.validate().map_err(|e| format!("spec: {e}"))?;
         self.config.validate().map_err(|e| format!("config: {e}"))?;
-        self.action.validate().map_err(|e| format!("action network: {e}"))?;
-        self.critic.validate().map_err(|e| format!("critic network: {e}"))?;
+        self.action
+            .validate()
+            .map_err(|e| format!("action network: {e}"))?;
+        self.critic
+            .validate()
+            .map_err(|e| format!("critic network: {e}"))?;
         let n = self.spec.plant().state_dim();
         let expect = |what: &str, got: [usize; 4], want: [usize; 4]| {
             if got == want {
@@ -127,7 +134,11 @@ impl PolicyFile {
             ));
         }
         if let Some((i, r)) = t.history.iter().enumerate().find(|(i, r)| r.cycle != i + 1) {
-            return Err(format!("training.history[{i}].cycle = {}: expected {}", r.cycle, i + 1));
+            return Err(format!(
+                "training.history[{i}].cycle = {}: expected {}",
+                r.cycle,
+                i + 1
+            ));
         }
         Ok(())
     }
@@ -135,25 +146,51 @@ impl PolicyFile {
     pub fn from_json(text: &str) -> Result<PolicyFile, String> {
         // The schema first, so that another JSON file is named as such rather than by
         // its first missing field.
-        let value: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| format!("malformed or truncated policy file: {e}"))?;
+        let value: serde_json::Value = serde_json::from_str(text)
+            .map_err(|e| format!("malformed or truncated policy file: {e}"))?;
         match value.get("schema").and_then(|s| s.as_str()) {
             Some(SCHEMA) => {}
-            Some(other) => return Err(format!("schema = {other:?}: not an ac-train policy (expected {SCHEMA:?})")),
-            None => return Err(format!("no \"schema\" key: not an ac-train policy (expected {SCHEMA:?})")),
+            Some(other) => {
+                return Err(format!(
+                    "schema = {other:?}: not an ac-train policy (expected {SCHEMA:?})"
+                ))
+            }
+            None => {
+                return Err(format!(
+                    "no \"schema\" key: not an ac-train policy (expected {SCHEMA:?})"
+                ))
+            }
         }
         match value.get("schema_version").and_then(|s| s.as_u64()) {
             Some(v) if v == SCHEMA_VERSION as u64 => {}
-            Some(v) => return Err(format!("schema_version = {v}: this build reads version {SCHEMA_VERSION}")),
+            Some(v) => {
+                return Err(format!(
+                    "schema_version = {v}: this build reads version {SCHEMA_VERSION}"
+                ))
+            }
             None => return Err("no integer \"schema_version\" key".into()),
         }
         // Part by part, so that a bad value is named by the part it sits in.
-        let obj = value.as_object().expect("a value with a schema key is an object");
-        const KEYS: [&str; 8] = ["schema", "schema_version", "spec", "seed", "config", "action", "critic", "training"];
+        let obj = value
+            .as_object()
+            .expect("a value with a schema key is an object");
+        const KEYS: [&str; 8] = [
+            "schema",
+            "schema_version",
+            "spec",
+            "seed",
+            "config",
+            "action",
+            "critic",
+            "training",
+        ];
         if let Some(k) = obj.keys().find(|k| !KEYS.contains(&k.as_str())) {
             return Err(format!("unknown key {k:?} (expected {KEYS:?})"));
         }
-        fn part<T: serde::de::DeserializeOwned>(obj: &serde_json::Map<String, serde_json::Value>, key: &str) -> Result<T, String> {
+        fn part<T: serde::de::DeserializeOwned>(
+            obj: &serde_json::Map<String, serde_json::Value>,
+            key: &str,
+        ) -> Result<T, String> {
             let v = obj.get(key).ok_or_else(|| format!("missing key {key:?}"))?;
             serde_json::from_value(v.clone()).map_err(|e| format!("{key}: {e}"))
         }
@@ -199,7 +236,11 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let name = path
         .file_name()
         .ok_or_else(|| std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path"))?;
-    let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -225,7 +266,9 @@ pub struct Policy {
 impl Policy {
     /// Read and check a policy file.
     pub fn load(path: impl AsRef<Path>) -> Result<Policy, PolicyError> {
-        Ok(Policy::from_file_unchecked(PolicyFile::load(path.as_ref())?))
+        Ok(Policy::from_file_unchecked(PolicyFile::load(
+            path.as_ref(),
+        )?))
     }
 
     pub fn from_file(file: PolicyFile) -> Result<Policy, PolicyError> {

@@ -17,13 +17,15 @@ use f8_plant::{EnvSpec, PlantState};
 
 use crate::config::TrainConfig;
 use crate::dhp::{
-    action_target, costate_targets, ActionSearch, policy, rollout, ActionLaw, Costate, Dynamics, LinearAction, LinearCostate,
-    PlantDynamics, Rollout, Utility,
+    action_target, costate_targets, policy, rollout, ActionLaw, ActionSearch, Costate, Dynamics,
+    LinearAction, LinearCostate, PlantDynamics, Rollout, Utility,
 };
 use crate::fit::{fit, Dataset};
 use crate::laws::{ActionNet, CriticNet};
 use crate::net::{Network, Origin};
-use crate::policy::{CycleRecord, Policy, PolicyFile, PretrainRecord, TrainingState, SCHEMA, SCHEMA_VERSION};
+use crate::policy::{
+    CycleRecord, Policy, PolicyFile, PretrainRecord, TrainingState, SCHEMA, SCHEMA_VERSION,
+};
 
 /// Input scales of the networks, `[alpha, theta, q, elevator / limit]`: the sizes the
 /// states reach in a recovery from the stall region (rad, rad, rad/s).
@@ -58,7 +60,11 @@ impl Problem {
                 plant,
                 straight_through: config.dhp.lag_straight_through,
             },
-            utility: Utility { q, r, dt_s: spec.dt_s },
+            utility: Utility {
+                q,
+                r,
+                dt_s: spec.dt_s,
+            },
         }
     }
 
@@ -73,7 +79,13 @@ impl Problem {
         let t = self.dynamics.transition(&PlantState::zeros(), 0.0);
         let a = DMatrix::from_fn(n, n, |i, j| t.dfdx[(i, j)]);
         let b = DMatrix::from_fn(n, 1, |i, _| t.dfdu[i]);
-        let q = DMatrix::from_fn(n, n, |i, j| if i == j { self.utility.q[i] * self.utility.dt_s } else { 0.0 });
+        let q = DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                self.utility.q[i] * self.utility.dt_s
+            } else {
+                0.0
+            }
+        });
         let r = DMatrix::from_element(1, 1, self.utility.r * self.utility.dt_s);
         let (k, p) = dlqr(&a, &b, &q, &r).expect("the linearised F-8 is stabilisable");
         let mut pm = Matrix4::zeros();
@@ -120,16 +132,35 @@ impl Trainer {
         let (p, k) = problem.lqr();
         // Costate scale: |P x| for x at the input scales.
         let critic_scale = (0..n)
-            .map(|i| (0..n).map(|j| (p[(i, j)] * input_scale[j]).powi(2)).sum::<f64>().sqrt())
+            .map(|i| {
+                (0..n)
+                    .map(|j| (p[(i, j)] * input_scale[j]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
             .collect();
         let mut rng = cycle_rng(seed, 0);
         let [a1, a2] = config.network.action_hidden;
         let [c1, c2] = config.network.critic_hidden;
         // Both networks carry the discrete LQR solution as their fixed linear term and are
         // flat at trim: near trim the policy is the optimal -K_d x whatever the fits do.
-        let mut action = Network::new([n, a1, a2, 1], input_scale.clone(), vec![limit], Origin::Flat, 1.0, &mut rng);
+        let mut action = Network::new(
+            [n, a1, a2, 1],
+            input_scale.clone(),
+            vec![limit],
+            Origin::Flat,
+            1.0,
+            &mut rng,
+        );
         action.linear = (0..n).map(|j| -k[j]).collect();
-        let mut critic = Network::new([n, c1, c2, n], input_scale, critic_scale, Origin::Flat, 1.0, &mut rng);
+        let mut critic = Network::new(
+            [n, c1, c2, n],
+            input_scale,
+            critic_scale,
+            Origin::Flat,
+            1.0,
+            &mut rng,
+        );
         critic.linear = (0..n * n).map(|i| p[(i / n, i % n)]).collect();
 
         let mut trainer = Trainer {
@@ -153,7 +184,12 @@ impl Trainer {
         let lqr_action = LinearAction(k);
         let lqr_critic = LinearCostate(p);
         // The LQR law's own envelope bounds the first sampling range.
-        trainer.training.pretrain.envelope_deg = envelope(&trainer.spec, &f8_plant::Linear { gain: k }, &trainer.envelope_options()).alpha0_deg;
+        trainer.training.pretrain.envelope_deg = envelope(
+            &trainer.spec,
+            &f8_plant::Linear { gain: k },
+            &trainer.envelope_options(),
+        )
+        .alpha0_deg;
         let starts = trainer.initial_states(&mut rng);
         let overshoot = config.dhp.target_overshoot * limit;
         let mut action_data = Dataset::new(n, 1);
@@ -305,13 +341,25 @@ impl Trainer {
                 let r = self.fly(&action, x0);
                 for x in self.sampled(&r) {
                     let (u, _) = policy(&action, x, limit);
-                    let t = action_target(&self.problem.dynamics, &self.problem.utility, &critic, x, u, &search);
+                    let t = action_target(
+                        &self.problem.dynamics,
+                        &self.problem.utility,
+                        &critic,
+                        x,
+                        u,
+                        &search,
+                    );
                     action_sq += (action.preclip(x) - t.preclip).powi(2);
                     action_data.push(&x.as_slice()[..n], &[t.preclip]);
                 }
             }
         }
-        let action_fit = fit(&mut self.action, &action_data, &self.config.action_fit, &mut rng);
+        let action_fit = fit(
+            &mut self.action,
+            &action_data,
+            &self.config.action_fit,
+            &mut rng,
+        );
 
         // Hold the action network, fit the critic on lambda* over recoverable trajectories.
         let mut critic_data = Dataset::new(n, n);
@@ -336,9 +384,15 @@ impl Trainer {
                 }
             }
         }
-        let critic_fit = fit(&mut self.critic, &critic_data, &self.config.critic_fit, &mut rng);
+        let critic_fit = fit(
+            &mut self.critic,
+            &critic_data,
+            &self.config.critic_fit,
+            &mut rng,
+        );
 
-        let envelope_deg = (self.config.progress.envelope_step_deg > 0.0).then(|| self.coarse_envelope());
+        let envelope_deg =
+            (self.config.progress.envelope_step_deg > 0.0).then(|| self.coarse_envelope());
         let samples = action_data.len().max(1) as f64;
         let record = CycleRecord {
             cycle,
@@ -351,8 +405,8 @@ impl Trainer {
         };
         self.training.history.push(record);
         self.training.cycles_done = cycle;
-        let converged =
-            record.action_residual_deg < dhp.action_tolerance_deg && record.critic_residual < dhp.critic_tolerance;
+        let converged = record.action_residual_deg < dhp.action_tolerance_deg
+            && record.critic_residual < dhp.critic_tolerance;
         self.training.complete = converged || cycle >= dhp.cycles;
         record
     }

@@ -3,7 +3,8 @@
 //! fixed point of both targets, for the one-step target and the chained DHP(beta) ones.
 
 use ac_train::dhp::{
-    action_target, costate_targets, ActionSearch, critic_target, rollout, Dynamics, LinearAction, LinearCostate, LinearDynamics,
+    action_target, costate_targets, critic_target, rollout, ActionSearch, Dynamics, LinearAction,
+    LinearCostate, LinearDynamics,
 };
 use ac_train::train::Problem;
 use ac_train::TrainConfig;
@@ -14,7 +15,12 @@ fn states(n: usize) -> Vec<PlantState> {
     let mut v = vec![];
     for i in 0..20 {
         let s = i as f64;
-        let mut x = PlantState::new(0.05 * (s * 0.7).sin(), 0.04 * (s * 1.3).cos(), 0.1 * (s * 0.4).sin(), 0.0);
+        let mut x = PlantState::new(
+            0.05 * (s * 0.7).sin(),
+            0.04 * (s * 1.3).cos(),
+            0.1 * (s * 0.4).sin(),
+            0.0,
+        );
         if n == 4 {
             x[3] = 0.02 * (s * 2.1).cos();
         }
@@ -48,10 +54,20 @@ fn check(spec: &EnvSpec) {
             overshoot: 1.5,
         };
         let target = action_target(&linear, u, &critic, &x, 0.0, &search);
-        assert!((target.preclip - lqr_u).abs() < 1e-12, "{}: u* {} vs -K_d x {}", spec.id, target.preclip, lqr_u);
+        assert!(
+            (target.preclip - lqr_u).abs() < 1e-12,
+            "{}: u* {} vs -K_d x {}",
+            spec.id,
+            target.preclip,
+            lqr_u
+        );
         assert!(target.gradient.abs() < 1e-14);
         let c = critic_target(&linear, u, &critic, &action, &x);
-        assert!((c - lambda).norm() < 1e-12 * (1.0 + lambda.norm()), "{}: lambda* {c} vs P_d x {lambda}", spec.id);
+        assert!(
+            (c - lambda).norm() < 1e-12 * (1.0 + lambda.norm()),
+            "{}: lambda* {c} vs P_d x {lambda}",
+            spec.id
+        );
         assert!(c.rows(n, 4 - n).iter().all(|v| *v == 0.0));
     }
     // Chained along a trajectory of u = -K_d x.
@@ -60,7 +76,11 @@ fn check(spec: &EnvSpec) {
         let targets = costate_targets(&r, u, &critic, beta);
         for (x, t) in r.states.iter().zip(&targets) {
             let lambda = p * x;
-            assert!((t - lambda).norm() < 1e-12, "{} beta {beta}: {t} vs {lambda}", spec.id);
+            assert!(
+                (t - lambda).norm() < 1e-12,
+                "{} beta {beta}: {t} vs {lambda}",
+                spec.id
+            );
         }
     }
     // A critic that is not the Riccati solution is not a fixed point.
@@ -90,12 +110,32 @@ fn on_the_plant_the_targets_tend_to_the_riccati_solution_near_trim() {
             iterations: 8,
             overshoot: 1.5,
         };
-        let target = action_target(&problem.dynamics, &problem.utility, &critic, &x, 0.0, &search);
+        let target = action_target(
+            &problem.dynamics,
+            &problem.utility,
+            &critic,
+            &x,
+            0.0,
+            &search,
+        );
         let lqr_u = -k.dot(&x);
         // The plant's nonlinearity is quadratic: the relative error shrinks with the state.
-        assert!((target.preclip - lqr_u).abs() < 20.0 * scale * lqr_u.abs(), "{scale}: {} vs {lqr_u}", target.preclip);
-        let c = critic_target(&problem.dynamics, &problem.utility, &critic, &LinearAction(k), &x);
+        assert!(
+            (target.preclip - lqr_u).abs() < 20.0 * scale * lqr_u.abs(),
+            "{scale}: {} vs {lqr_u}",
+            target.preclip
+        );
+        let c = critic_target(
+            &problem.dynamics,
+            &problem.utility,
+            &critic,
+            &LinearAction(k),
+            &x,
+        );
         let lambda: Vector4<f64> = p * x;
-        assert!((c - lambda).norm() < 20.0 * scale * lambda.norm(), "{scale}: {c} vs {lambda}");
+        assert!(
+            (c - lambda).norm() < 20.0 * scale * lambda.norm(),
+            "{scale}: {c} vs {lambda}"
+        );
     }
 }

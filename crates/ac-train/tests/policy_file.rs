@@ -32,7 +32,11 @@ fn round_trip_and_same_seed_same_bytes() {
     let text = a.to_json();
     let back = PolicyFile::from_json(&text).unwrap();
     assert_eq!(back, a);
-    assert_eq!(back.to_json(), text, "a file parses back to the very bits written");
+    assert_eq!(
+        back.to_json(),
+        text,
+        "a file parses back to the very bits written"
+    );
     assert_eq!(trained(&spec, 3).to_json(), text, "same seed, same bytes");
     assert_ne!(trained(&spec, 4).to_json(), text, "the seed matters");
     // Save and load through the disk: the policy commands what the trainer's does.
@@ -45,7 +49,11 @@ fn round_trip_and_same_seed_same_bytes() {
     let x = PlantState::new(0.5, -0.1, -0.3, 0.0);
     let limit = spec.elevator_limit_deg.to_radians();
     assert_eq!(policy.command(&x), policy.preclip(&x).clamp(-limit, limit));
-    assert_eq!(policy.command(&PlantState::zeros()), 0.0, "trim is the policy's equilibrium");
+    assert_eq!(
+        policy.command(&PlantState::zeros()),
+        0.0,
+        "trim is the policy's equilibrium"
+    );
     // No temporary file is left beside it.
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
 }
@@ -65,7 +73,11 @@ fn resumed_run_ends_where_an_uninterrupted_one_does() {
         drop(t);
         let mut resumed = Trainer::from_file(PolicyFile::from_json(&checkpoint).unwrap()).unwrap();
         resumed.train(|_, _| {});
-        assert_eq!(resumed.to_file().to_json(), full.to_json(), "resumed after {stop_after} cycles");
+        assert_eq!(
+            resumed.to_file().to_json(),
+            full.to_json(),
+            "resumed after {stop_after} cycles"
+        );
     }
 }
 
@@ -78,11 +90,23 @@ fn the_binary_resumes_a_checkpoint_bit_identically() {
     let full = dir.path().join("full.json");
     let run = |args: &[&str]| {
         let out = Command::new(bin).args(args).output().unwrap();
-        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         out
     };
     let cfg = config_path.to_str().unwrap();
-    run(&["train", "--config", cfg, "--seed", "5", "--out", full.to_str().unwrap()]);
+    run(&[
+        "train",
+        "--config",
+        cfg,
+        "--seed",
+        "5",
+        "--out",
+        full.to_str().unwrap(),
+    ]);
     // A checkpoint as an interrupted run leaves it: after one cycle.
     let part = dir.path().join("part.json");
     let mut t = Trainer::new(&EnvSpec::default(), &small_config(), 5).unwrap();
@@ -92,22 +116,60 @@ fn the_binary_resumes_a_checkpoint_bit_identically() {
     assert_eq!(std::fs::read(&part).unwrap(), std::fs::read(&full).unwrap());
     // A resume that contradicts the checkpoint is refused, naming the conflict.
     let out = Command::new(bin)
-        .args(["train", "--resume", "--seed", "6", "--out", part.to_str().unwrap()])
+        .args([
+            "train",
+            "--resume",
+            "--seed",
+            "6",
+            "--out",
+            part.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--seed 6"));
     // eval and simulate take the file.
-    let out = run(&["eval", "--policy", full.to_str().unwrap(), "--alpha0-deg", "20", "--json"]);
+    let out = run(&[
+        "eval",
+        "--policy",
+        full.to_str().unwrap(),
+        "--alpha0-deg",
+        "20",
+        "--json",
+    ]);
     let table: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let names: Vec<_> = table["rows"].as_array().unwrap().iter().map(|r| r["controller"].as_str().unwrap().to_string()).collect();
-    assert_eq!(names, ["linear", "2nd order", "3rd order", "adaptive critic"]);
+    let names: Vec<_> = table["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["controller"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(
+        names,
+        ["linear", "2nd order", "3rd order", "adaptive critic"]
+    );
     let csv = dir.path().join("h.csv");
-    run(&["simulate", "--policy", full.to_str().unwrap(), "--alpha0-deg", "20", "--csv", csv.to_str().unwrap()]);
+    run(&[
+        "simulate",
+        "--policy",
+        full.to_str().unwrap(),
+        "--alpha0-deg",
+        "20",
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next().unwrap(), "t_s,alpha_deg,theta_deg,pitch_rate_deg_s,elevator_deg,altitude_m,cost");
-    let first: Vec<f64> = lines.next().unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    assert_eq!(
+        lines.next().unwrap(),
+        "t_s,alpha_deg,theta_deg,pitch_rate_deg_s,elevator_deg,altitude_m,cost"
+    );
+    let first: Vec<f64> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
     assert_eq!(first[0], 0.0);
     assert!((first[1] - 20.0).abs() < 1e-9);
     assert_eq!(text.lines().count(), 2 + 3000);
@@ -125,20 +187,46 @@ fn corrupted_truncated_and_mismatched_files_are_rejected_by_name() {
     rejected(&text[..text.len() / 2], "truncated");
     rejected("", "truncated");
     rejected("[1, 2]", "schema");
-    rejected(&text.replace("\"ac-train/policy\"", "\"something-else\""), "something-else");
-    rejected(&text.replace("\"schema_version\": 1", "\"schema_version\": 7"), "schema_version = 7");
+    rejected(
+        &text.replace("\"ac-train/policy\"", "\"something-else\""),
+        "something-else",
+    );
+    rejected(
+        &text.replace("\"schema_version\": 1", "\"schema_version\": 7"),
+        "schema_version = 7",
+    );
     let edit = |f: &dyn Fn(&mut serde_json::Value)| {
         let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
         f(&mut v);
         serde_json::to_string(&v).unwrap()
     };
-    rejected(&edit(&|v| { v["action"]["weights"].as_array_mut().unwrap().pop(); }), "weights for sizes");
-    rejected(&edit(&|v| v["critic"]["weights"][3] = serde_json::json!("x")), "critic");
-    rejected(&edit(&|v| v["action"]["sizes"] = serde_json::json!([4, 4, 4, 1])), "sizes");
-    rejected(&edit(&|v| v["spec"]["dt_s"] = serde_json::json!(-1.0)), "dt_s = -1");
-    rejected(&edit(&|v| v["config"]["dhp"]["trace_decay"] = serde_json::json!(3.0)), "trace_decay = 3");
+    rejected(
+        &edit(&|v| {
+            v["action"]["weights"].as_array_mut().unwrap().pop();
+        }),
+        "weights for sizes",
+    );
+    rejected(
+        &edit(&|v| v["critic"]["weights"][3] = serde_json::json!("x")),
+        "critic",
+    );
+    rejected(
+        &edit(&|v| v["action"]["sizes"] = serde_json::json!([4, 4, 4, 1])),
+        "sizes",
+    );
+    rejected(
+        &edit(&|v| v["spec"]["dt_s"] = serde_json::json!(-1.0)),
+        "dt_s = -1",
+    );
+    rejected(
+        &edit(&|v| v["config"]["dhp"]["trace_decay"] = serde_json::json!(3.0)),
+        "trace_decay = 3",
+    );
     rejected(&edit(&|v| v["extra"] = serde_json::json!(1)), "extra");
-    rejected(&edit(&|v| v["training"]["cycles_done"] = serde_json::json!(9)), "cycles_done = 9");
+    rejected(
+        &edit(&|v| v["training"]["cycles_done"] = serde_json::json!(9)),
+        "cycles_done = 9",
+    );
     // A policy of the ideal-actuator spec relabelled as the lag spec: 3 inputs for a
     // 4-dimensional state.
     let lag = EnvSpec::builtin("F8StallLag-v0").unwrap();

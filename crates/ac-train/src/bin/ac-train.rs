@@ -21,7 +21,10 @@ use f8_plant::report::{protocol_table, TableOptions, PAPER_ALPHA0_DEG};
 use f8_plant::{classical, Controller, EnvSpec, PlantState};
 
 #[derive(Parser)]
-#[command(version, about = "The adaptive critic (dual heuristic programming) for F-8 stall recovery")]
+#[command(
+    version,
+    about = "The adaptive critic (dual heuristic programming) for F-8 stall recovery"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -105,7 +108,13 @@ fn main() -> ExitCode {
     }
 }
 
-fn train(env: Option<&Path>, config_path: Option<&Path>, seed: Option<u64>, out: &Path, resume: bool) -> Result<(), String> {
+fn train(
+    env: Option<&Path>,
+    config_path: Option<&Path>,
+    seed: Option<u64>,
+    out: &Path,
+    resume: bool,
+) -> Result<(), String> {
     let spec = env.map(EnvSpec::from_path).transpose().map_err(|e| e.0)?;
     let config = config_path.map(TrainConfig::from_path).transpose()?;
     let mut trainer = if resume {
@@ -128,7 +137,11 @@ fn train(env: Option<&Path>, config_path: Option<&Path>, seed: Option<u64>, out:
             ));
         }
         if let Some(seed) = seed.filter(|&s| s != file.seed) {
-            return Err(format!("--resume: --seed {seed} but {} was started with seed {}", out.display(), file.seed));
+            return Err(format!(
+                "--resume: --seed {seed} but {} was started with seed {}",
+                out.display(),
+                file.seed
+            ));
         }
         Trainer::from_file(file).map_err(|e| format!("--resume: {}: {e}", out.display()))?
     } else {
@@ -138,7 +151,11 @@ fn train(env: Option<&Path>, config_path: Option<&Path>, seed: Option<u64>, out:
         trainer
     };
     if trainer.is_complete() {
-        println!("{}: training already complete ({} cycles)", out.display(), trainer.training.cycles_done);
+        println!(
+            "{}: training already complete ({} cycles)",
+            out.display(),
+            trainer.training.cycles_done
+        );
         return Ok(());
     }
 
@@ -179,12 +196,18 @@ fn train(env: Option<&Path>, config_path: Option<&Path>, seed: Option<u64>, out:
 }
 
 fn eval(path: &Path, alpha0_deg: &[f64], json: bool) -> Result<(), String> {
-    if let Some(bad) = alpha0_deg.iter().find(|a| !(a.is_finite() && **a >= 0.0 && **a < 90.0)) {
+    if let Some(bad) = alpha0_deg
+        .iter()
+        .find(|a| !(a.is_finite() && **a >= 0.0 && **a < 90.0))
+    {
         return Err(format!("--alpha0-deg {bad}: must be in [0, 90)"));
     }
     let policy = Policy::load(path).map_err(|e| e.0)?;
     if !policy.file().training.complete {
-        eprintln!("warning: {}: training is not complete (resume it with train --resume)", path.display());
+        eprintln!(
+            "warning: {}: training is not complete (resume it with train --resume)",
+            path.display()
+        );
     }
     let spec = policy.spec().clone();
     let mut controllers: Vec<Box<dyn Controller>> = classical();
@@ -198,7 +221,10 @@ fn eval(path: &Path, alpha0_deg: &[f64], json: bool) -> Result<(), String> {
         },
     );
     if json {
-        println!("{}", serde_json::to_string_pretty(&table).expect("the table serialises"));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&table).expect("the table serialises")
+        );
     } else {
         print!("{}", table.to_text());
     }
@@ -206,9 +232,14 @@ fn eval(path: &Path, alpha0_deg: &[f64], json: bool) -> Result<(), String> {
 }
 
 fn simulate_to_csv(path: &Path, initial_deg: [f64; 3], csv: &Path) -> Result<(), String> {
-    for (name, v) in ["--alpha0-deg", "--theta0-deg", "--pitch-rate0-deg-s"].iter().zip(initial_deg) {
+    for (name, v) in ["--alpha0-deg", "--theta0-deg", "--pitch-rate0-deg-s"]
+        .iter()
+        .zip(initial_deg)
+    {
         if !(v.is_finite() && v.abs() < 90.0) {
-            return Err(format!("{name} {v}: must be a finite number of magnitude below 90"));
+            return Err(format!(
+                "{name} {v}: must be a finite number of magnitude below 90"
+            ));
         }
     }
     let policy = Policy::load(path).map_err(|e| e.0)?;
@@ -216,7 +247,8 @@ fn simulate_to_csv(path: &Path, initial_deg: [f64; 3], csv: &Path) -> Result<(),
     let [a, t, q] = initial_deg.map(f64::to_radians);
     let initial = PlantState::new(a, t, q, 0.0);
     let (metrics, history) = simulate(&spec, &policy, &initial);
-    let mut text = String::from("t_s,alpha_deg,theta_deg,pitch_rate_deg_s,elevator_deg,altitude_m,cost\n");
+    let mut text =
+        String::from("t_s,alpha_deg,theta_deg,pitch_rate_deg_s,elevator_deg,altitude_m,cost\n");
     for s in &history {
         let _ = writeln!(
             text,
@@ -230,7 +262,8 @@ fn simulate_to_csv(path: &Path, initial_deg: [f64; 3], csv: &Path) -> Result<(),
             s.cost
         );
     }
-    write_atomically(csv, text.as_bytes()).map_err(|e| format!("cannot write {}: {e}", csv.display()))?;
+    write_atomically(csv, text.as_bytes())
+        .map_err(|e| format!("cannot write {}: {e}", csv.display()))?;
     println!(
         "{}: {} samples; recovered {}, J = {:.4}, recovery time {}, peak alpha {:.2} deg, peak elevator {:.2} deg",
         csv.display(),

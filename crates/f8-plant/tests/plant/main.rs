@@ -1,0 +1,10 @@
+//! The crate's integration tests, one binary (each test binary is linked and
+//! LTO-optimised on its own in release, so one binary keeps `cargo test --release`
+//! quick to build).
+
+mod cli;
+mod dynamics;
+mod lqr;
+mod protocol;
+mod spec;
+mod step;

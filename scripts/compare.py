@@ -1,0 +1,170 @@
+#!/usr/bin/env python3
+"""The whole comparison in one command: train everything, solve the optimum, report.
+
+1. ``ac-train train`` (the adaptive critic, the cargo binary) and
+   ``scripts/optimal_control.py`` (the optimal reference), side by side;
+2. ``scripts/train_sb3.py``: PPO, SAC, TD3 x seeds, on a local pool or on Ray;
+3. ``scripts/report.py``: the tables and figures under ``--out``.
+
+    python scripts/compare.py                      # full budgets (the committed results/)
+    python scripts/compare.py --quick --out /tmp/q # the pipeline in a couple of minutes
+    python scripts/compare.py --ray local          # the SB3 runs through a local Ray
+    python scripts/compare.py --ray HOST:6379      # ... or through a Ray cluster
+
+Training runs go under ``--runs`` (models, TensorBoard logs), results under ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import report
+import tomllib
+import train_sb3
+from common import ROOT, write_json_atomically, write_text_atomically
+
+# --quick: the adaptive critic's configuration cut to two small cycles.
+AC_QUICK_CONFIG = """\
+[sampling]
+trajectories = 8
+[dhp]
+cycles = 2
+"""
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="tiny budgets: the pipeline for CI")
+    p.add_argument("--ray", metavar="ADDRESS", default=None, help="'local' or a cluster address")
+    p.add_argument("--out", type=Path, default=ROOT / "results")
+    p.add_argument("--runs", type=Path, default=None, help="training runs (default runs/[quick])")
+    p.add_argument("--algos", nargs="+", default=["ppo", "sac", "td3"])
+    p.add_argument("--seeds", nargs="+", type=int, default=None, help="default: 0 1 (quick: 0)")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument(
+        "--max-minutes",
+        type=float,
+        default=None,
+        help="wall-clock cap per SB3 run (default 8; none with --quick)",
+    )
+    p.add_argument("--no-progress-bar", action="store_true")
+    args = p.parse_args(argv)
+    if args.runs is None:
+        args.runs = ROOT / ("runs/quick" if args.quick else "runs")
+    if args.seeds is None:
+        args.seeds = [0] if args.quick else [0, 1]
+    if args.max_minutes is None and not args.quick:
+        args.max_minutes = 8.0
+    # The training script checks the rest of its arguments itself.
+    train_args = ["--algos", *args.algos, "--seeds", *map(str, args.seeds)]
+    train_args += ["--workers", str(args.workers)]
+    if args.max_minutes is not None:
+        train_args += ["--max-minutes", str(args.max_minutes)]
+    if args.ray is not None:
+        train_args += ["--ray", args.ray]
+    try:
+        train_sb3.parse_args(train_args)
+    except SystemExit as e:
+        p.error(f"bad training arguments (exit {e.code}); see the message above")
+    return args
+
+
+def ac_env_steps(policy_path: Path) -> int:
+    """Plant steps of the adaptive critic's training rollouts, from its policy file:
+    (pre-training + cycles) x trajectories x rollout length. (The action targets' own
+    one-step look-aheads are not counted.)"""
+    policy = json.loads(policy_path.read_text())
+    sampling = policy["config"]["sampling"]
+    dt_s = policy["spec"]["dt_s"]
+    per_cycle = sampling["trajectories"] * round(sampling["rollout_s"] / dt_s)
+    return (1 + policy["training"]["cycles_done"]) * per_cycle
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    started = time.perf_counter()
+    runs, out = args.runs, args.out
+    (runs / "ac").mkdir(parents=True, exist_ok=True)
+
+    # 1. The adaptive critic and the optimal reference, one core each.
+    subprocess.run(["cargo", "build", "--release", "-p", "ac-train"], cwd=ROOT, check=True)
+    ac_cmd = [str(ROOT / "target" / "release" / "ac-train"), "train"]
+    ac_cmd += ["--out", str(runs / "ac" / "policy.json"), "--seed", "0"]
+    if args.quick:
+        write_text_atomically(runs / "ac" / "quick.toml", AC_QUICK_CONFIG)
+        tomllib.loads(AC_QUICK_CONFIG)
+        ac_cmd += ["--config", str(runs / "ac" / "quick.toml")]
+    if (runs / "ac" / "policy.json").exists():
+        (runs / "ac" / "policy.json").unlink()  # a fresh run, not a resume
+    opt_cmd = [sys.executable, str(ROOT / "scripts" / "optimal_control.py")]
+    opt_cmd += ["--out", str(out / "optimal.json")]
+    if args.quick:
+        opt_cmd += ["--check-horizon-s", "0"]
+    print("$ " + " ".join(ac_cmd), "\n$ " + " ".join(opt_cmd), flush=True)
+    t0 = time.perf_counter()
+    ac_proc = subprocess.Popen(ac_cmd, cwd=ROOT)
+    opt_proc = subprocess.Popen(opt_cmd, cwd=ROOT)
+    if ac_proc.wait() != 0:
+        opt_proc.kill()
+        raise SystemExit(f"{' '.join(ac_cmd)} failed (exit {ac_proc.returncode})")
+    ac_wall_s = time.perf_counter() - t0
+    write_json_atomically(
+        runs / "ac" / "train.json",
+        {"wall_s": round(ac_wall_s, 2), "env_steps": ac_env_steps(runs / "ac" / "policy.json")},
+    )
+    if opt_proc.wait() != 0:
+        raise SystemExit(f"{' '.join(opt_cmd)} failed (exit {opt_proc.returncode})")
+    phase1_s = time.perf_counter() - started
+
+    # 2. The stable-baselines3 agents.
+    t0 = time.perf_counter()
+    train_sb3.run_all(
+        args.algos,
+        args.seeds,
+        runs,
+        quick=args.quick,
+        ray_address=args.ray,
+        workers=args.workers,
+        max_minutes=args.max_minutes,
+        progress_bar=not args.no_progress_bar,
+    )
+    sb3_s = time.perf_counter() - t0
+
+    # 3. The report.
+    t0 = time.perf_counter()
+    report.main(
+        [
+            "--runs",
+            str(runs),
+            "--ac-policy",
+            str(runs / "ac" / "policy.json"),
+            "--ac-train-json",
+            str(runs / "ac" / "train.json"),
+            "--optimal",
+            str(out / "optimal.json"),
+            "--out",
+            str(out),
+        ]
+    )
+    report_s = time.perf_counter() - t0
+    timing = {
+        "command": " ".join(["scripts/compare.py", *(argv if argv is not None else sys.argv[1:])]),
+        "quick": args.quick,
+        "ray": args.ray,
+        "wall_s": round(time.perf_counter() - started, 1),
+        "ac_train_and_optimal_s": round(phase1_s, 1),
+        "ac_train_s": round(ac_wall_s, 1),
+        "sb3_training_s": round(sb3_s, 1),
+        "report_s": round(report_s, 1),
+    }
+    write_json_atomically(out / "timing.json", timing)
+    print(json.dumps(timing, indent=1))
+
+
+if __name__ == "__main__":
+    main()
