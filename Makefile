@@ -19,9 +19,11 @@ $(STAMP): pyproject.toml Cargo.toml $(wildcard crates/*/Cargo.toml)
 install: $(STAMP)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 
-# The main job on defaults: the classical laws' protocol table.
+# The main job on defaults: train the adaptive critic, then fly it through the
+# stall-recovery protocol beside the linear, 2nd and 3rd-order laws.
 run: install
-	cargo run --release -p f8-plant --bin f8-protocol
+	cargo run --release -p ac-train -- train --out runs/ac/policy.json
+	cargo run --release -p ac-train -- eval --policy runs/ac/policy.json
 
 lint: install
 	cargo fmt --all -- --check

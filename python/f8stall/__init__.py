@@ -11,7 +11,14 @@ import gymnasium
 
 from f8stall._native import NativeController, Spec, builtin_spec_ids
 from f8stall.env import F8StallEnv
-from f8stall.policies import GarrardJordanPolicy, LinearPolicy, NativePolicy, classical_policies
+from f8stall.policies import (
+    AdaptiveCriticPolicy,
+    GarrardJordanPolicy,
+    LinearPolicy,
+    NativePolicy,
+    classical_policies,
+    load_policy,
+)
 from f8stall.protocol import envelope, run_protocol, simulate
 from f8stall.vector import F8StallVectorEnv
 
@@ -35,6 +42,7 @@ def register_envs() -> list[str]:
 ENV_IDS = register_envs()
 
 __all__ = [
+    "AdaptiveCriticPolicy",
     "ENV_IDS",
     "F8StallEnv",
     "F8StallVectorEnv",
@@ -46,6 +54,7 @@ __all__ = [
     "builtin_spec_ids",
     "classical_policies",
     "envelope",
+    "load_policy",
     "register_envs",
     "run_protocol",
     "simulate",

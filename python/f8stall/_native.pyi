@@ -9,6 +9,7 @@ STALL_ALPHA_DEG: float
 METRIC_NAMES: list[str]
 
 def builtin_spec_ids() -> list[str]: ...
+def load_policy(path: str) -> tuple[NativeController, Spec]: ...
 
 class Spec:
     @staticmethod

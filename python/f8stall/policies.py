@@ -10,11 +10,13 @@ and ``f8stall.run_protocol`` / ``f8stall.envelope`` fly it natively.
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
 
-from f8stall._native import NativeController
+from f8stall._native import NativeController, Spec
+from f8stall._native import load_policy as _load_policy
 
 
 class NativePolicy:
@@ -93,3 +95,28 @@ def classical_policies(elevator_limit_deg: float = 25.0) -> list[NativePolicy]:
         GarrardJordanPolicy(2, elevator_limit_deg),
         GarrardJordanPolicy(3, elevator_limit_deg),
     ]
+
+
+class AdaptiveCriticPolicy(NativePolicy):
+    """The adaptive critic's trained action network, from an ``ac-train`` policy file.
+
+    ``spec`` is the env spec it was trained for (``spec.id`` the Gymnasium id to fly it
+    on); the network runs in Rust, clipped to that spec's elevator limit.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]):
+        controller, spec = _load_policy(os.fspath(path))
+        self.path = os.fspath(path)
+        self.spec: Spec = spec
+        super().__init__(controller, spec.elevator_limit_deg)
+
+    @property
+    def env_id(self) -> str:
+        return self.spec.id
+
+
+def load_policy(path: str | os.PathLike[str]) -> AdaptiveCriticPolicy:
+    """The policy of an ``ac-train train --out FILE`` run, with the same ``predict`` as
+    the classical laws. A missing file raises ``FileNotFoundError``; a malformed,
+    truncated or mismatched one ``ValueError`` naming the problem."""
+    return AdaptiveCriticPolicy(path)

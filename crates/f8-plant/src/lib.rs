@@ -15,6 +15,7 @@ pub mod plant;
 pub mod protocol;
 pub mod report;
 mod rk4;
+mod sine;
 pub mod spec;
 
 pub use controller::{classical, Controller, GarrardJordan, Linear};

@@ -52,7 +52,7 @@ fn combine(z: f64, k1: f64, k2: f64, k3: f64, k4: f64, w: f64) -> f64 {
 fn quadratures(z: &Z) -> (f64, f64) {
     (
         cost_rate(z[0], z[1], z[2], z[3]),
-        AIRSPEED_M_S * (z[1] - z[0]).sin(),
+        AIRSPEED_M_S * crate::sine::sin(z[1] - z[0]),
     )
 }
 

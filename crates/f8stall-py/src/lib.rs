@@ -8,6 +8,7 @@ mod action;
 mod controller;
 mod env;
 mod metrics;
+mod policy;
 mod protocol;
 mod spec;
 mod vector;
@@ -22,6 +23,7 @@ fn f8stall_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<vector::VectorCore>()?;
     m.add_class::<controller::NativeController>()?;
     m.add_function(wrap_pyfunction!(spec::builtin_spec_ids, m)?)?;
+    m.add_function(wrap_pyfunction!(policy::load_policy, m)?)?;
     m.add_function(wrap_pyfunction!(protocol::run_protocol, m)?)?;
     m.add_function(wrap_pyfunction!(protocol::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(protocol::envelope, m)?)?;
