@@ -26,7 +26,7 @@ from pathlib import Path
 import report
 import tomllib
 import train_sb3
-from common import ROOT, write_json_atomically, write_text_atomically
+from common import PAPER_ALPHA0_DEG, ROOT, write_json_atomically, write_text_atomically
 
 # --quick: the adaptive critic's configuration cut to two small cycles.
 AC_QUICK_CONFIG = """\
@@ -104,7 +104,9 @@ def main(argv: list[str] | None = None) -> None:
     opt_cmd = [sys.executable, str(ROOT / "scripts" / "optimal_control.py")]
     opt_cmd += ["--out", str(out / "optimal.json")]
     if args.quick:
-        opt_cmd += ["--check-horizon-s", "0"]
+        # The table's alpha0s and the limit only (the cost curve keeps its optimum there).
+        opt_cmd += ["--check-horizon-s", "0", "--no-unboxed-limit", "--alpha0-deg"]
+        opt_cmd += [str(a) for a in PAPER_ALPHA0_DEG]
     print("$ " + " ".join(ac_cmd), "\n$ " + " ".join(opt_cmd), flush=True)
     t0 = time.perf_counter()
     ac_proc = subprocess.Popen(ac_cmd, cwd=ROOT)

@@ -35,6 +35,7 @@ from common import COST_GRID_DEG, PAPER_ALPHA0_DEG, ROOT, write_json_atomically
 
 Q_WEIGHT, R_WEIGHT = 0.25, 1.0
 STATE_DECIMATION = 10
+BOX_MARGIN_RAD = 1e-4
 
 
 # ---------------------------------------------------------------------------------------
@@ -61,6 +62,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--limit-resolution-deg", type=float, default=0.01)
     p.add_argument("--no-limit", action="store_true", help="skip the feasibility limit")
+    p.add_argument(
+        "--no-unboxed-limit",
+        action="store_true",
+        help="skip the limit without the divergence box (reported for reference only)",
+    )
     p.add_argument("--out", type=Path, default=ROOT / "results" / "optimal.json")
     p.add_argument("--verbose", action="store_true", help="IPOPT's own iteration log")
     args = p.parse_args(argv)
@@ -173,7 +179,10 @@ class Transcription:
         self.n = int(round(horizon_s / self.dt_s))
         self.limit_rad = math.radians(spec["elevator_limit_deg"])
         div = spec["divergence"]
-        self.box = np.radians([div["alpha_deg"], div["theta_deg"], div["pitch_rate_deg_s"]])
+        # The divergence box, 1e-4 rad inside: at the limit the optimum rides the box, and
+        # the plant replaying u* open loop must not cross it on rounding.
+        box = np.radians([div["alpha_deg"], div["theta_deg"], div["pitch_rate_deg_s"]])
+        self.box = box - BOX_MARGIN_RAD
         n = self.n
         X = ca.MX.sym("X", 3, n + 1)
         U = ca.MX.sym("U", 1, n)
@@ -369,6 +378,7 @@ def main(argv: list[str] | None = None) -> dict:
             f"(NLP max {limit['max_alpha0_deg']:.4f} deg, {limit['solve_s']} s)",
             flush=True,
         )
+    if not args.no_limit and not args.no_unboxed_limit:
         # The same without the divergence box: the aircraft then loops (theta past
         # 360 deg), which the protocol counts as diverged, but it is the number the
         # model alone allows.

@@ -490,7 +490,8 @@ def _style(controllers: list[Controller]) -> dict[str, dict]:
         k = sum(1 for n in styles if n.split(" seed ")[0] == family)
         styles[c.name] = {
             "color": "black" if c.kind == "optimal" else palette(seen[family] % 10),
-            "linestyle": ("-", "--", ":", "-.")[k % 4],
+            # The optimum dashed: near-optimal controllers show beneath it.
+            "linestyle": "--" if c.kind == "optimal" else ("-", "--", ":", "-.")[k % 4],
             "linewidth": 2.0 if c.kind in ("optimal", "adaptive critic") else 1.2,
         }
     return styles

@@ -1,0 +1,48 @@
+"""The SB3 runs through Ray (a local Ray started by the runner, two tiny runs), and the
+same runs on the local process pool: same seed, same result, whichever way it ran."""
+
+from __future__ import annotations
+
+import json
+import sys
+import zipfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import train_sb3  # noqa: E402
+
+
+def _policy(run_dir: Path) -> dict:
+    import io
+
+    import torch
+
+    with zipfile.ZipFile(run_dir / "model.zip") as z:
+        return torch.load(io.BytesIO(z.read("policy.pth")), map_location="cpu")
+
+
+def test_two_tiny_runs_on_local_ray_then_the_pool_agree(tmp_path):
+    ray_out, pool_out = tmp_path / "ray", tmp_path / "pool"
+    records = train_sb3.run_all(
+        ["ppo", "td3"],
+        [0],
+        ray_out,
+        quick=True,
+        ray_address="local",
+        workers=2,
+        progress_bar=False,
+    )
+    assert sorted((r["algo"], r["seed"]) for r in records) == [("ppo", 0), ("td3", 0)]
+    for r in records:
+        run_dir = ray_out / r["algo"] / "seed0"
+        assert json.loads((run_dir / "run.json").read_text()) == r
+        assert r["env_steps"] >= r["budget_steps"] > 0
+
+    pool = train_sb3.run_all(["ppo"], [0], pool_out, quick=True, workers=2, progress_bar=False)
+    assert pool[0]["env_steps"] == records[0]["env_steps"]
+    a, b = _policy(ray_out / "ppo" / "seed0"), _policy(pool_out / "ppo" / "seed0")
+    assert a.keys() == b.keys()
+    for key in a:
+        assert (a[key] == b[key]).all(), key

@@ -1,0 +1,202 @@
+"""The comparison pipeline end to end on its quick budgets (scripts/compare.py --quick):
+every controller in the tables, every figure written, the optimum below everyone.
+
+One module-scoped run of the pipeline (it trains three SB3 agents and the adaptive
+critic, solves the optimal control, and reports) feeds every test here.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import compare  # noqa: E402
+import report  # noqa: E402
+import train_sb3  # noqa: E402
+
+import f8stall  # noqa: E402
+
+PAPER_ALPHA0_DEG = (25.69, 25.99, 27.0, 30.0, 35.0)
+CONTROLLERS = (
+    "linear (LQR)",
+    "2nd order",
+    "3rd order",
+    "adaptive critic",
+    "PPO seed 0",
+    "SAC seed 0",
+    "TD3 seed 0",
+    "optimal open loop",
+)
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory) -> dict:
+    base = tmp_path_factory.mktemp("quick")
+    out, runs = base / "results", base / "runs"
+    compare.main(["--quick", "--out", str(out), "--runs", str(runs), "--no-progress-bar"])
+    return {
+        "out": out,
+        "runs": runs,
+        "report": json.loads((out / "report.json").read_text()),
+        "optimal": json.loads((out / "optimal.json").read_text()),
+        "csv": list(csv.DictReader((out / "table.csv").open())),
+    }
+
+
+def test_tables_hold_every_controller_at_every_alpha0(quick):
+    rows = quick["csv"]
+    assert {r["controller"] for r in rows} == set(CONTROLLERS)
+    for name in CONTROLLERS:
+        mine = [r for r in rows if r["controller"] == name]
+        alphas = [float(r["alpha0_deg"]) for r in mine]
+        for a in PAPER_ALPHA0_DEG:
+            assert alphas.count(a) >= 1, (name, a)
+        envelope = float(mine[0]["envelope_deg"])
+        # And one more row at its own envelope when it has one.
+        assert len(mine) == len(PAPER_ALPHA0_DEG) + (1 if envelope > 0 else 0), name
+        if envelope > 0:
+            assert envelope in alphas
+    md = (quick["out"] / "table.md").read_text()
+    for name in CONTROLLERS:
+        assert md.count(f"| {name} |") == len([r for r in rows if r["controller"] == name])
+    for a in PAPER_ALPHA0_DEG:
+        assert f"## alpha0 = {a:g} deg" in md
+
+
+def test_training_columns_come_from_the_runs(quick):
+    rows = {r["controller"]: r for r in quick["csv"]}
+    for algo in ("ppo", "sac", "td3"):
+        record = json.loads((quick["runs"] / algo / "seed0" / "run.json").read_text())
+        row = rows[f"{algo.upper()} seed 0"]
+        assert int(row["env_steps"]) == record["env_steps"] >= record["budget_steps"]
+        assert float(row["train_wall_s"]) == pytest.approx(record["wall_s"])
+        assert (quick["runs"] / algo / "seed0" / "model.zip").stat().st_size > 1000
+        assert any((quick["runs"] / algo / "seed0" / "tb").rglob("events.out.tfevents.*"))
+    assert int(rows["adaptive critic"]["env_steps"]) > 0
+    assert float(rows["adaptive critic"]["train_wall_s"]) > 0
+
+
+def test_figures_exist_and_are_png(quick):
+    figures = quick["out"] / "figures"
+    names = [f"alpha0_{a:g}.png" for a in PAPER_ALPHA0_DEG] + [
+        "envelope.png",
+        "cost_vs_alpha0.png",
+    ]
+    for name in names:
+        data = (figures / name).read_bytes()
+        assert data.startswith(PNG_MAGIC) and len(data) > 10_000, name
+    # Written whole: no temporary file left behind.
+    assert not list(quick["out"].rglob("*.tmp"))
+
+
+def test_classical_rows_are_the_native_protocol(quick):
+    rows = [r for r in quick["report"]["rows"] if r["controller"] == "3rd order"]
+    policy = f8stall.GarrardJordanPolicy(3)
+    for r in rows:
+        native = f8stall.run_protocol(policy, alpha0_deg=r["alpha0_deg"])
+        assert r["recovered"] == native["recovered"]
+        assert r["J"] == native["cost"]
+    envelopes = {c["name"]: c["envelope_deg"] for c in quick["report"]["controllers"]}
+    assert envelopes["linear (LQR)"] == pytest.approx(25.75, abs=0.011)
+    assert envelopes["2nd order"] == pytest.approx(26.00, abs=0.011)
+    assert envelopes["3rd order"] == pytest.approx(27.12, abs=0.011)
+
+
+def test_optimum_is_below_every_controller(quick):
+    """J* <= J of every controller that recovers from the same alpha0 (a lower J would be
+    a bug in one of them), and the plant flying u* open loop pays J*."""
+    optimal = {
+        round(s["alpha0_deg"], 4): s["cost"] for s in quick["optimal"]["solutions"] if s["feasible"]
+    }
+    compared = 0
+    for r in quick["report"]["rows"]:
+        a = r["alpha0_deg"]
+        if not r["recovered"]:
+            continue
+        if a in optimal:
+            assert optimal[a] <= r["J"] * (1 + 1e-9), r
+            compared += 1
+        if r["J_over_optimum"] is not None:
+            assert r["J_over_optimum"] >= 1 - 1e-9, r
+    assert compared >= 4 * len(PAPER_ALPHA0_DEG)  # the three laws' + optimum's own rows
+    for r in quick["report"]["rows"]:
+        if r["controller"] == "optimal open loop" and r["alpha0_deg"] in optimal:
+            assert r["recovered"]
+            assert r["J"] == pytest.approx(optimal[r["alpha0_deg"]], rel=1e-7)
+
+
+def test_optimal_feasibility_limit_is_between_38_and_39(quick):
+    limit = quick["optimal"]["feasibility_limit"]
+    assert 38.0 <= limit["alpha0_deg"] <= 39.0
+    assert limit["max_alpha0_deg"] - limit["alpha0_deg"] < limit["resolution_deg"]
+    # Every controller's envelope is inside the physical limit.
+    for c in quick["report"]["controllers"]:
+        assert c["envelope_deg"] <= limit["max_alpha0_deg"], c
+
+
+def test_optimal_horizon_settles():
+    """x(30 s) = 0 then zero control: the same optimum as on a 40 s horizon."""
+    import optimal_control as oc
+
+    spec = oc.load_spec(ROOT / "envs" / "F8Stall-v0.toml")
+    a = math.radians(30.0)
+    short = oc.Transcription(spec, 30.0).solve(a)
+    long = oc.Transcription(spec, 40.0).solve(a)
+    assert short["feasible"] and long["feasible"]
+    assert short["cost"] == pytest.approx(long["cost"], rel=1e-8)
+    # The numpy replay of u* (independent of CasADi) pays the same J and ends at trim.
+    xs, j = oc.fly_numpy(a, short["U"], 0.01)
+    assert j == pytest.approx(short["cost"], rel=1e-9)
+    assert np.abs(xs[-1]).max() < 1e-6
+
+
+def test_batched_flying_matches_the_protocol_and_the_native_envelope():
+    """report.fly_batch / report.envelope (the route of every Python policy) against
+    f8stall.run_protocol and the crate's envelope, on the linear law hidden behind a
+    plain Python predict."""
+
+    class PythonLinear:
+        def __init__(self):
+            self.inner = f8stall.LinearPolicy()
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return self.inner.predict(obs, state, episode_start, deterministic)
+
+    policy = PythonLinear()
+    batch = report.fly_batch(policy, [20.0, 25.69, 26.5])
+    for a, m in zip([20.0, 25.69, 26.5], batch, strict=True):
+        ref = f8stall.run_protocol(policy, alpha0_deg=a)
+        assert m["recovered"] == ref["recovered"]
+        assert m["cost"] == pytest.approx(ref["cost"], rel=1e-12)
+        assert m["steps"] == ref["steps"]
+    ours = report.envelope(report.Controller("linear", "python", policy))
+    native = f8stall.envelope(f8stall.LinearPolicy())
+    assert ours["alpha0_deg"] == pytest.approx(native["alpha0_deg"], abs=0.011)
+
+
+def test_bad_arguments_are_named(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        report.parse_args(["--optimal", str(tmp_path / "missing.json")])
+    assert "missing.json" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train_sb3.parse_args(["--algos", "dqn"])
+    assert "dqn" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train_sb3.parse_args(["--workers", "0"])
+    assert "--workers 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        compare.parse_args(["--seeds", "-1"])
+    with pytest.raises(ValueError, match="no top-level key"):
+        bad = tmp_path / "ppo.yml"
+        bad.write_text("CartPole-v1:\n  n_timesteps: 10\n  policy: MlpPolicy\n")
+        train_sb3.load_hyperparams("ppo", directory=tmp_path)
