@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 
 import report
-import tomllib
 import train_sb3
 from common import PAPER_ALPHA0_DEG, ROOT, write_json_atomically, write_text_atomically
 
@@ -97,7 +96,6 @@ def main(argv: list[str] | None = None) -> None:
     ac_cmd += ["--out", str(runs / "ac" / "policy.json"), "--seed", "0"]
     if args.quick:
         write_text_atomically(runs / "ac" / "quick.toml", AC_QUICK_CONFIG)
-        tomllib.loads(AC_QUICK_CONFIG)
         ac_cmd += ["--config", str(runs / "ac" / "quick.toml")]
     if (runs / "ac" / "policy.json").exists():
         (runs / "ac" / "policy.json").unlink()  # a fresh run, not a resume

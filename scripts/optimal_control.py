@@ -28,9 +28,13 @@ import sys
 import time
 from pathlib import Path
 
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: the same parser, from PyPI
+    import tomli as tomllib
+
 import casadi as ca
 import numpy as np
-import tomllib
 from common import COST_GRID_DEG, PAPER_ALPHA0_DEG, ROOT, write_json_atomically
 
 Q_WEIGHT, R_WEIGHT = 0.25, 1.0

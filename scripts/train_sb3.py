@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -235,10 +236,15 @@ def run_all(
     if ray_address is not None:
         import ray
 
+        # The workers import this script's module (train_one) from scripts/: on a cluster
+        # every node needs the checkout at the same path (or a runtime_env working_dir).
+        scripts_dir = str(Path(__file__).resolve().parent)
+        pythonpath = os.pathsep.join(p for p in (scripts_dir, os.environ.get("PYTHONPATH")) if p)
+        runtime_env = {"env_vars": {"PYTHONPATH": pythonpath}}
         if ray_address == "local":
-            ray.init(num_cpus=workers, include_dashboard=False)
+            ray.init(num_cpus=workers, include_dashboard=False, runtime_env=runtime_env)
         else:
-            ray.init(address=ray_address)
+            ray.init(address=ray_address, runtime_env=runtime_env)
         try:
             remote = ray.remote(num_cpus=1)(train_one)
             # The workers import the scripts' modules from here.

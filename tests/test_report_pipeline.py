@@ -128,7 +128,9 @@ def test_optimum_is_below_every_controller(quick):
             compared += 1
         if r["J_over_optimum"] is not None:
             assert r["J_over_optimum"] >= 1 - 1e-9, r
-    assert compared >= 4 * len(PAPER_ALPHA0_DEG)  # the three laws' + optimum's own rows
+    # At least: linear at 25.69, 2nd order at 25.69 and 25.99, 3rd order at those and 27,
+    # and the optimum at all five.
+    assert compared >= 1 + 2 + 3 + len(PAPER_ALPHA0_DEG)
     for r in quick["report"]["rows"]:
         if r["controller"] == "optimal open loop" and r["alpha0_deg"] in optimal:
             assert r["recovered"]
