@@ -532,7 +532,10 @@ def figure_alpha0(alpha0: float, flown: list[tuple[Controller, dict]], styles, p
                 fontsize=7,
                 transform=axes[4].get_yaxis_transform(),
             )
-    axes[4].set_xscale("log")
+    # Bars from 0 on a linear axis: near-equal costs look equal, and the rows of
+    # controllers that did not recover (NaN bars) keep their place on the axis.
+    axes[4].set_xlim(left=0.0)
+    axes[4].set_ylim(-0.5, len(names) - 0.5)
     axes[4].set_xlabel("J (recovered only)")
     axes[4].tick_params(axis="y", labelsize=7)
     fig.suptitle(f"F8Stall-v0, alpha0 = {alpha0:g} deg (theta0 = q0 = 0)")
