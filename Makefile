@@ -6,7 +6,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.f8stall-installed
 
-.PHONY: all install run test test-rust test-python lint bench report report-quick
+.PHONY: all install run test test-fast test-rust test-python lint bench report report-quick
 
 all: run
 
@@ -25,17 +25,24 @@ run: install
 	cargo run --release -p ac-train -- train --out runs/ac/policy.json
 	cargo run --release -p ac-train -- eval --policy runs/ac/policy.json
 
+# The last line checks the stubs python/f8stall/_native.pyi against the built module.
 lint: install
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets -- -D warnings
 	$(VENV)/bin/ruff check python tests scripts
 	$(VENV)/bin/ruff format --check python tests scripts
+	$(PY) -m mypy.stubtest f8stall._native
 
 test-rust:
 	cargo test --workspace --release
 
 test-python: install
 	$(PY) -m pytest -q
+
+# Everything but the tests marked slow (see [tool.pytest.ini_options] markers): no
+# training, Ray, optimal control or cargo run beyond building the extension.
+test-fast: install
+	$(PY) -m pytest -q -m "not slow"
 
 test: lint test-rust test-python
 

@@ -8,10 +8,14 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 
 import train_sb3  # noqa: E402
+
+pytestmark = pytest.mark.slow  # a local Ray cluster and two SB3 trainings
 
 
 def _policy(run_dir: Path) -> dict:

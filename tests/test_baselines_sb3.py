@@ -94,6 +94,7 @@ def test_sb3_wrappers_run_on_it():
         assert info["episode"]["r"] == pytest.approx(-info["cost"], rel=1e-5)
 
 
+@pytest.mark.slow  # SB3 training
 def test_ppo_learns_a_rollout_on_it():
     from stable_baselines3 import PPO
 
@@ -112,7 +113,34 @@ def test_bad_input_is_named():
         venv.step(np.zeros((3, 1), dtype=np.float32))
     with pytest.raises(ValueError, match="SAME_STEP"):
         F8StallSB3VecEnv(num_envs=2, autoreset_mode="next_step")
-    with pytest.raises(NotImplementedError, match="env_method"):
-        venv.env_method("render")
+    with pytest.raises(AttributeError, match="env_method.*'seed'.*episode_metrics"):
+        venv.env_method("seed")
     with pytest.raises(ValueError, match="non-finite|NaN|nan|finite"):
         venv.step(np.full((2, 1), np.nan, dtype=np.float32))
+
+
+def test_env_method_answers_per_sub_env_like_dummy_vec_env():
+    venv = F8StallSB3VecEnv(num_envs=3)
+    venv.seed(0)
+    venv.reset()
+    venv.step(np.zeros((3, 1), dtype=np.float32))
+    metrics = venv.env_method("episode_metrics", indices=[0, 2])
+    assert [m["steps"] for m in metrics] == [1, 1]
+    assert venv.env_method("render") == [None, None, None]
+
+
+def test_every_step_says_time_limit_truncated_and_an_ended_episode_its_return():
+    """What DummyVecEnv + Monitor report: SB3 logs ep_rew_mean without VecMonitor."""
+    venv = F8StallSB3VecEnv(num_envs=2, max_episode_steps=3)
+    venv.seed(1)
+    venv.reset()
+    total = np.zeros(2)
+    for _ in range(3):
+        _, rewards, dones, infos = venv.step(np.zeros((2, 1), dtype=np.float32))
+        total += rewards
+        assert all("TimeLimit.truncated" in i for i in infos)
+    assert dones.all() and all(i["TimeLimit.truncated"] for i in infos)
+    for i, info in enumerate(infos):
+        assert info["episode"]["l"] == 3
+        assert info["episode"]["r"] == pytest.approx(total[i], rel=1e-6)
+        assert info["episode"]["t"] >= 0.0

@@ -1,4 +1,5 @@
-"""F8StallEnv: registration, checkers, spaces, seeding, options, actions, kwargs, render."""
+"""F8StallEnv: registration, SB3's checker, spaces, seeding, options, actions, kwargs,
+render (Gymnasium's own checks: test_gym_conformance.py)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,6 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env as gym_check_env
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import f8stall
 from f8stall import F8StallEnv, LinearPolicy
@@ -20,12 +19,33 @@ from f8stall import F8StallEnv, LinearPolicy
 IDS = ["F8Stall-v0", "F8StallFull-v0", "F8StallLag-v0"]
 
 
-def test_every_builtin_spec_is_registered_with_its_horizon():
+def test_every_builtin_spec_is_registered_and_truncates_at_its_own_horizon():
     assert sorted(f8stall.builtin_spec_ids()) == sorted(IDS)
     for env_id in IDS:
         spec = gym.spec(env_id)
-        assert spec.max_episode_steps == f8stall.Spec.builtin(env_id).max_episode_steps == 3000
+        # No TimeLimit of a fixed step count: it would be wrong for other dt or horizon_s.
+        assert spec.max_episode_steps is None
+        assert f8stall.Spec.builtin(env_id).max_episode_steps == 3000
         assert spec.vector_entry_point == "f8stall.vector:F8StallVectorEnv"
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "steps"),
+    [({}, 3000), ({"horizon_s": 60.0}, 6000), ({"dt": 0.005}, 6000), ({"action_repeat": 7}, 429)],
+)
+def test_horizon_and_dt_overrides_truncate_at_the_horizon_with_the_metrics(kwargs, steps):
+    """Before: the registered max_episode_steps=3000 cut 60 s and dt=0.005 episodes at
+    3000 steps, with no metrics in that info."""
+    for env in (gym.make("F8Stall-v0", **kwargs), gym.make_vec("F8Stall-v0", 1, **kwargs)):
+        env.reset(seed=0, options=None if hasattr(env, "num_envs") else {"alpha0_deg": 20.0})
+        action = np.zeros((1, 1) if hasattr(env, "num_envs") else (1,), dtype=np.float32)
+        taken, terminated, truncated = 0, False, False
+        while not (np.any(terminated) or np.any(truncated)):
+            _, _, terminated, truncated, info = env.step(action)
+            taken += 1
+        assert taken == steps and np.all(truncated), (kwargs, taken)
+        assert np.all(info["steps"] == round(30.0 / 0.01) * (2 if steps == 6000 else 1))
+        assert "recovered" in info
 
 
 def test_module_prefixed_id_works_without_importing_f8stall():
@@ -41,17 +61,9 @@ def test_module_prefixed_id_works_without_importing_f8stall():
 
 
 @pytest.mark.parametrize("env_id", IDS)
-@pytest.mark.parametrize("render_mode", [None, "rgb_array"])
-def test_gymnasium_env_checker_passes_without_warnings(env_id, render_mode):
-    env = gym.make(env_id, render_mode=render_mode)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        gym_check_env(env.unwrapped, skip_render_check=render_mode is None)
-    assert [str(w.message) for w in caught] == []
-
-
-@pytest.mark.parametrize("env_id", IDS)
 def test_sb3_env_checker_passes_without_warnings(env_id):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
     env = gym.make(env_id)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -88,7 +100,7 @@ def fly_random(env, seed, steps, action_seed=1):
 def test_same_seed_same_episode_bit_for_bit():
     a = fly_random(gym.make("F8Stall-v0", horizon_s=2.0), seed=7, steps=700)
     b = fly_random(gym.make("F8Stall-v0", horizon_s=2.0), seed=7, steps=700)
-    assert a == b
+    assert repr(a) == repr(b)  # repr: NaN (no recovery time) equals itself
     c = fly_random(gym.make("F8Stall-v0", horizon_s=2.0), seed=8, steps=700)
     assert a[0][0] != c[0][0]
 
@@ -169,11 +181,13 @@ def test_wrong_action_shapes_raise_naming_the_shape(action, shape):
         env.step(action)
 
 
-def test_non_numeric_action_raises_value_error():
+def test_non_numeric_action_raises_type_error_naming_it():
     env = gym.make("F8Stall-v0")
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="not a number"):
+    with pytest.raises(TypeError, match="action 'up' has dtype"):
         env.step("up")
+    with pytest.raises(TypeError, match="action None is not a number"):
+        env.step(None)
 
 
 def test_out_of_range_actions_are_clipped_as_the_elevator_saturates():
@@ -202,7 +216,7 @@ def test_divergence_terminates_with_the_penalty_and_a_finite_observation_in_the_
     assert reward < -100.0
     assert np.all(np.isfinite(obs)) and obs in env.observation_space
     assert info["diverged"] is True and info["recovered"] is False
-    assert info["recovery_time_s"] is None
+    assert isinstance(info["recovery_time_s"], float) and math.isnan(info["recovery_time_s"])
     with pytest.raises(RuntimeError, match="reset"):
         env.unwrapped.step(np.zeros(1, dtype=np.float32))
 

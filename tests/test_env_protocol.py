@@ -123,13 +123,40 @@ def test_run_protocol_flies_python_policies_through_the_env():
     assert python["altitude_loss_m"] == pytest.approx(native["altitude_loss_m"], rel=1e-4)
 
 
-def test_python_envelope_bisects_in_a_bracket():
-    e = f8stall.envelope(PythonLinear(), bracket_deg=(25.5, 26.0))
-    native = f8stall.envelope(LinearPolicy())
-    assert e["alpha0_deg"] == pytest.approx(native["alpha0_deg"], abs=0.02)
-    assert e["islands_deg"] is None
-    with pytest.raises(ValueError, match="does not recover from lo"):
-        f8stall.envelope(PythonLinear(), bracket_deg=(26.0, 27.0))
+class Delegating:
+    """A native law behind a plain Python predict: flown the Python way, on the float32
+    observations, batched."""
+
+    def __init__(self, policy):
+        self.policy = policy
+        self.calls = 0
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        self.calls += 1
+        return self.policy.predict(observation)
+
+
+@pytest.mark.parametrize("criterion", ["strict", "practical", "no_departure"])
+def test_python_policies_get_the_same_envelope_search_as_native_ones(criterion):
+    """One search, in Rust: the grid flown as one batch (one predict call per step),
+    then bisection; rounding and islands exactly the native search's."""
+    python = Delegating(GarrardJordanPolicy(3))
+    e = f8stall.envelope(python, criterion=criterion, max_alpha0_deg=30.0)
+    native = f8stall.envelope(GarrardJordanPolicy(3), criterion=criterion, max_alpha0_deg=30.0)
+    assert e["criterion"] == criterion and native["criterion"] == criterion
+    assert abs(e["alpha0_deg"] - native["alpha0_deg"]) <= 0.02, (e, native)
+    # 3000 steps of the grid's batch, then each bisection point's 3000 steps alone.
+    assert python.calls <= 3000 * 8
+
+
+def test_criteria_order_the_envelopes():
+    strict, practical, no_departure = (
+        f8stall.envelope(LinearPolicy(), criterion=c)["alpha0_deg"]
+        for c in ("strict", "practical", "no_departure")
+    )
+    assert strict <= practical <= no_departure
+    with pytest.raises(ValueError, match='criterion "lenient"'):
+        f8stall.envelope(LinearPolicy(), criterion="lenient")
 
 
 def test_native_envelope_of_the_lag_variant_and_the_bad_options():

@@ -9,7 +9,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from stable_baselines3.common.evaluation import evaluate_policy
 
 import f8stall
 
@@ -18,7 +17,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def policy_path(tmp_path_factory) -> Path:
-    """A real (two-cycle) ac-train run: the file format, not the training, is on test."""
+    """A real (two-cycle) ac-train run: the file format, not the training, is on test.
+    It builds and runs ac-train with cargo, so the tests that take it are slow."""
     out = tmp_path_factory.mktemp("ac") / "policy.json"
     subprocess.run(
         ["cargo", "run", "--release", "-q", "-p", "ac-train", "--", "train"]
@@ -30,6 +30,7 @@ def policy_path(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_loads_with_its_spec(policy_path):
     policy = f8stall.load_policy(policy_path)
     assert isinstance(policy, f8stall.NativePolicy)
@@ -38,6 +39,7 @@ def test_loads_with_its_spec(policy_path):
     assert policy.elevator_limit_deg == 25.0
 
 
+@pytest.mark.slow
 def test_native_protocol_equals_flying_the_env(policy_path):
     policy = f8stall.load_policy(policy_path)
     native = f8stall.run_protocol(policy, alpha0_deg=20.0)
@@ -55,7 +57,10 @@ def test_native_protocol_equals_flying_the_env(policy_path):
     assert total == pytest.approx(-native["cost"], rel=1e-4)
 
 
+@pytest.mark.slow
 def test_evaluate_policy_takes_it(policy_path):
+    from stable_baselines3.common.evaluation import evaluate_policy
+
     policy = f8stall.load_policy(policy_path)
     env = gym.make("F8Stall-v0", max_episode_steps=200)
     mean, _ = evaluate_policy(policy, env, n_eval_episodes=2, warn=False)
@@ -68,6 +73,7 @@ def test_missing_file_is_named(tmp_path):
         f8stall.load_policy(missing)
 
 
+@pytest.mark.slow
 def test_truncated_and_mismatched_files_fail_clearly(policy_path, tmp_path):
     text = policy_path.read_text()
     truncated = tmp_path / "truncated.json"

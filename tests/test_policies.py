@@ -7,9 +7,6 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
-from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv
 
 import f8stall
 from f8stall import GarrardJordanPolicy, LinearPolicy, NativeController, classical_policies
@@ -54,6 +51,10 @@ def test_linear_gain_is_the_papers():
 
 @pytest.mark.parametrize("policy", classical_policies(), ids=lambda p: p.name)
 def test_evaluate_policy_takes_them_and_scores_minus_the_protocol_cost(policy):
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
     venv = DummyVecEnv([lambda: Monitor(gym.make("F8Stall-v0"))])
     venv.seed(3)
     rewards, lengths = evaluate_policy(policy, venv, n_eval_episodes=3, return_episode_rewards=True)

@@ -38,6 +38,10 @@ CONTROLLERS = (
 )
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
+# The pipeline trains SB3 agents and the adaptive critic (cargo) and solves the optimal
+# control (CasADi/IPOPT): minutes, so all of it is in the slow tier.
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory) -> dict:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import gymnasium as gym
 import numpy as np
@@ -199,9 +201,87 @@ def test_bad_actions_raise_and_lose_nothing():
 
 
 def test_bad_construction_arguments():
-    with pytest.raises(ValueError, match="DISABLED|Disabled"):
-        make_vec(autoreset_mode=AutoresetMode.DISABLED)
+    with pytest.raises(ValueError, match="autoreset_mode='Sometimes'"):
+        make_vec(autoreset_mode="Sometimes")
+    for bad in (0, -1, 10**8, 2.5, True):
+        with pytest.raises(ValueError, match=f"num_envs={bad!r}"):
+            make_vec(num_envs=bad)
     with pytest.raises(TypeError, match="bogus"):
         make_vec(bogus=1)
     with pytest.raises(RuntimeError, match="reset"):
         make_vec().step(np.zeros((N, 1), dtype=np.float32))
+
+
+def test_disabled_autoreset_waits_for_a_masked_reset_as_sync_vector_env_does():
+    vec = make_vec(num_envs=2, max_episode_steps=3, autoreset_mode=AutoresetMode.DISABLED)
+    sync = gym.make_vec(
+        "F8Stall-v0", num_envs=2, max_episode_steps=3, autoreset_mode=AutoresetMode.DISABLED
+    )
+    for env in (vec, sync):
+        env.reset(seed=4)
+    zeros = np.zeros((2, 1), dtype=np.float32)
+    for _ in range(3):
+        a, b = vec.step(zeros), sync.step(zeros)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+    assert a[3].all() and b[3].all()
+    with pytest.raises(RuntimeError, match="sub-env 0's episode ended and autoreset is disabled"):
+        vec.step(zeros)
+    mask = np.array([True, False])
+    obs_a, _ = vec.reset(options={"reset_mask": mask})
+    obs_b, _ = sync.reset(options={"reset_mask": mask})
+    np.testing.assert_array_equal(obs_a, obs_b)
+    with pytest.raises(RuntimeError, match="sub-env 1's episode ended"):
+        vec.step(zeros)
+
+
+def test_reset_mask_and_seeds_follow_sync_vector_env():
+    vec = make_vec(num_envs=3)
+    sync = gym.make_vec("F8Stall-v0", num_envs=3)
+    for env in (vec, sync):
+        env.reset(seed=11)
+    assert vec.unwrapped.np_random_seed == sync.np_random_seed == (11, 12, 13)
+    for mask, error in [
+        ([True, False, True], TypeError),
+        (np.zeros(3, dtype=np.int8), TypeError),
+        (np.ones(2, dtype=np.bool_), ValueError),
+        (np.zeros(3, dtype=np.bool_), ValueError),
+    ]:
+        for env in (vec, sync):
+            with pytest.raises(error, match="reset_mask"):
+                env.reset(options={"reset_mask": mask})
+
+
+FORK_CHILD = """
+import multiprocessing as mp, threading, numpy as np, f8stall
+
+def step(vec):
+    return vec.step(np.zeros((vec.num_envs, 1), dtype=np.float32))[0][:2].tolist()
+
+def child(vec, q):
+    q.put(step(vec))
+
+if __name__ == "__main__":
+    vec = f8stall.F8StallVectorEnv(num_envs=4096)
+    vec.reset(seed=0)
+    # The parent's first large step runs on a thread that is not the main one.
+    t = threading.Thread(target=step, args=(vec,))
+    t.start(); t.join()
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=child, args=(vec, q))
+    p.start()
+    got = q.get(timeout=60)
+    p.join(timeout=60)
+    print("child", got == step(vec), p.exitcode)
+"""
+
+
+def test_a_forked_child_steps_a_large_vector_env(tmp_path):
+    """Before: the child hung for ever (the pool's threads do not survive a fork)."""
+    script = tmp_path / "fork_child.py"
+    script.write_text(FORK_CHILD)
+    out = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=True
+    )
+    assert out.stdout.split() == ["child", "True", "0"], out.stderr

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import gymnasium
 
-from f8stall._native import NativeController, Spec, builtin_spec_ids
+from f8stall._native import NativeController, Spec, SpecError, builtin_spec_ids
 from f8stall.env import F8StallEnv
 from f8stall.policies import (
     AdaptiveCriticPolicy,
@@ -19,7 +19,7 @@ from f8stall.policies import (
     classical_policies,
     load_policy,
 )
-from f8stall.protocol import envelope, run_protocol, simulate
+from f8stall.protocol import envelope, run_protocol, run_protocols, simulate
 from f8stall.vector import F8StallVectorEnv
 
 
@@ -33,7 +33,9 @@ def register_envs() -> list[str]:
             id=env_id,
             entry_point="f8stall.env:F8StallEnv",
             vector_entry_point="f8stall.vector:F8StallVectorEnv",
-            max_episode_steps=Spec.builtin(env_id).max_episode_steps,
+            # None: the env truncates itself at its horizon, which follows dt,
+            # action_repeat and horizon_s (a registered step count would not).
+            max_episode_steps=None,
             kwargs={"env_id": env_id},
         )
     return ids
@@ -51,11 +53,13 @@ __all__ = [
     "NativeController",
     "NativePolicy",
     "Spec",
+    "SpecError",
     "builtin_spec_ids",
     "classical_policies",
     "envelope",
     "load_policy",
     "register_envs",
     "run_protocol",
+    "run_protocols",
     "simulate",
 ]

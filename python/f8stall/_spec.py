@@ -8,14 +8,18 @@ spec's fields; the values are checked in Rust, by the same code that checks
 from __future__ import annotations
 
 import json
+import math
 from typing import Any
 
-from f8stall._native import Spec, builtin_spec_ids
+import numpy as np
+
+from f8stall._native import Spec, SpecError, builtin_spec_ids
 
 #: Keyword arguments accepted by the env constructors besides ``env_id`` and
 #: ``render_mode``. ``dt`` is the control interval in seconds (``dt_s`` in the spec).
 SPEC_KWARGS = (
     "dt",
+    "action_repeat",
     "model",
     "substeps",
     "horizon_s",
@@ -33,21 +37,31 @@ _TABLES = ("initial_state", "divergence", "recovery")
 
 
 def make_spec(env_id: str, kwargs: dict[str, Any]) -> Spec:
-    """The built-in spec ``env_id`` with ``kwargs`` (see ``SPEC_KWARGS``) applied."""
+    """The built-in spec ``env_id`` with ``kwargs`` (see ``SPEC_KWARGS``) applied.
+    Unknown keywords raise ``TypeError``; bad values ``SpecError`` (a ``ValueError``)
+    naming them."""
     if env_id not in builtin_spec_ids():
-        raise ValueError(f"unknown env_id {env_id!r}: built-in ids are {builtin_spec_ids()}")
+        raise SpecError(f"unknown env_id {env_id!r}: built-in ids are {builtin_spec_ids()}")
     unknown = sorted(set(kwargs) - set(SPEC_KWARGS))
     if unknown:
         raise TypeError(
             f"unknown keyword argument(s) {unknown} for {env_id}: valid ones are "
-            f"{['env_id', 'render_mode', *SPEC_KWARGS]} (and gymnasium's max_episode_steps)"
+            f"{['env_id', 'render_mode', 'max_episode_steps', *SPEC_KWARGS]}"
         )
+    kwargs = {key: _plain(key, value) for key, value in kwargs.items()}
     spec = Spec.builtin(env_id)
     if not kwargs:
         return spec
     base = json.loads(spec.to_json())
     patch: dict[str, Any] = {}
-    for key in ("model", "substeps", "horizon_s", "elevator_limit_deg", "divergence_penalty"):
+    for key in (
+        "model",
+        "substeps",
+        "action_repeat",
+        "horizon_s",
+        "elevator_limit_deg",
+        "divergence_penalty",
+    ):
         if key in kwargs:
             patch[key] = kwargs[key]
     if "dt" in kwargs:
@@ -56,18 +70,41 @@ def make_spec(env_id: str, kwargs: dict[str, Any]) -> Spec:
         if table in kwargs:
             value = kwargs[table]
             if not isinstance(value, dict):
-                raise ValueError(f"{table}={value!r}: must be a dict of its fields")
+                raise SpecError(f"{table}={value!r}: must be a dict of its fields")
             # A partial table keeps the spec's other fields.
             patch[table] = {**base[table], **value}
     actuator = _actuator(base["actuator"], kwargs)
     if actuator is not None:
         patch["actuator"] = actuator
     try:
-        return spec.with_overrides(json.dumps(patch, allow_nan=True))
+        text = json.dumps(patch, allow_nan=False)
+    except (TypeError, ValueError) as e:  # a value json cannot carry
+        raise SpecError(f"{env_id} with {_short(kwargs)}: {e}") from None
+    try:
+        return spec.with_overrides(text)
     except ValueError as e:
-        raise ValueError(f"{env_id} with {kwargs}: {e}") from None
-    except TypeError as e:  # a value json cannot carry
-        raise ValueError(f"{env_id} with {kwargs}: {e}") from None
+        raise SpecError(f"{env_id} with {_short(kwargs)}: {e}") from None
+
+
+def _short(value: Any) -> str:
+    """``repr(value)``, cut to about 80 characters."""
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _plain(key: str, value: Any) -> Any:
+    """``value`` with numpy scalars as Python numbers (``np.float32(0.01)`` is a valid
+    ``dt``), checked for what JSON cannot carry: non-finite floats and oversized
+    integers are ``SpecError``s naming the keyword."""
+    if isinstance(value, dict):
+        return {k: _plain(f"{key}.{k}", v) for k, v in value.items()}
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        raise SpecError(f"{key}={value!r}: must be a finite number")
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 2**53:
+        raise SpecError(f"{key}={_short(value)}: out of range")
+    return value
 
 
 def _actuator(base: dict[str, Any], kwargs: dict[str, Any]) -> dict[str, Any] | None:
@@ -75,7 +112,7 @@ def _actuator(base: dict[str, Any], kwargs: dict[str, Any]) -> dict[str, Any] | 
     kind = kwargs.get("actuator")
     if isinstance(kind, dict):
         if lag_keys:
-            raise ValueError(
+            raise SpecError(
                 f"actuator={kind!r} together with {sorted(lag_keys)}: give the lag's "
                 "fields in one place"
             )
@@ -86,12 +123,12 @@ def _actuator(base: dict[str, Any], kwargs: dict[str, Any]) -> dict[str, Any] | 
         kind = base["kind"]
     if kind == "ideal":
         if lag_keys:
-            raise ValueError(f"{sorted(lag_keys)} need actuator='lag' (the actuator is ideal)")
+            raise SpecError(f"{sorted(lag_keys)} need actuator='lag' (the actuator is ideal)")
         return {"kind": "ideal"}
     if kind == "lag":
         fields = {k: v for k, v in base.items() if k != "kind"} if base["kind"] == "lag" else {}
         fields.update(lag_keys)
         if "tau_s" not in fields:
-            raise ValueError("actuator='lag' needs tau_s (the lag's time constant, s)")
+            raise SpecError("actuator='lag' needs tau_s (the lag's time constant, s)")
         return {"kind": "lag", **fields}
-    raise ValueError(f"actuator={kind!r}: expected 'ideal', 'lag' or a dict with 'kind'")
+    raise SpecError(f"actuator={kind!r}: expected 'ideal', 'lag' or a dict with 'kind'")

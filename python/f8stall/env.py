@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import sys
 from typing import Any
 
 import gymnasium as gym
@@ -11,6 +13,7 @@ from gymnasium import spaces
 from f8stall import _native
 from f8stall._initial import draw_initial_state, state_from_options
 from f8stall._spec import make_spec
+from f8stall.typing import EpisodeMetrics
 
 TRACE_SAMPLES = 300
 
@@ -114,17 +117,26 @@ class F8StallEnv(gym.Env[np.ndarray, np.ndarray]):
     - v0: initial version.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    # Human rendering plays the flight in real time: one frame per step of the
+    # registered ids (0.01 s); an instance with other dt or action_repeat has its own.
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
 
-    def __init__(self, env_id: str = "F8Stall-v0", render_mode: str | None = None, **kwargs: Any):
+    def __init__(
+        self,
+        env_id: str = "F8Stall-v0",
+        render_mode: str | None = None,
+        max_episode_steps: int | None = None,
+        **kwargs: Any,
+    ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode={render_mode!r}: expected one of {self.metadata['render_modes']}"
             )
         self.plant_spec = make_spec(env_id, kwargs)
+        self._max_episode_steps = check_max_episode_steps(max_episode_steps)
         self.render_mode = render_mode
-        # Human rendering plays the flight in real time.
-        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.plant_spec.dt_s))}
+        step_s = self.plant_spec.dt_s * self.plant_spec.action_repeat
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / step_s))}
         self._core = _native.EnvCore(
             self.plant_spec, trace_len=TRACE_SAMPLES if render_mode is not None else 0
         )
@@ -141,8 +153,10 @@ class F8StallEnv(gym.Env[np.ndarray, np.ndarray]):
         state = None if options is None else state_from_options(self.plant_spec, options)
         if state is None:
             state = draw_initial_state(self.plant_spec, self.np_random)
+        limits = [n for n in (_outer_time_limit(self), self._max_episode_steps) if n is not None]
+        limit = min(limits) if limits else None
         try:
-            obs = self._core.reset(state)
+            obs = self._core.reset(state, limit)
         except ValueError as e:
             raise ValueError(f"reset options {options}: {e}") from None
         if self.render_mode == "human":
@@ -161,9 +175,23 @@ class F8StallEnv(gym.Env[np.ndarray, np.ndarray]):
         rad; with the ideal actuator the last is the last applied command)."""
         return self._core.state
 
-    def episode_metrics(self) -> dict[str, Any]:
-        """The protocol metrics of the episode so far."""
-        return self._core.metrics()
+    def episode_metrics(self) -> EpisodeMetrics:
+        """The protocol metrics of the episode so far (``RuntimeError`` before the
+        first reset)."""
+        return self._core.metrics()  # type: ignore[return-value]
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Steps in the horizon, ``horizon_s / (dt * action_repeat)`` rounded up (a
+        ``max_episode_steps`` or a ``TimeLimit`` may end the episode sooner)."""
+        return self._core.horizon_steps
+
+    def __getstate__(self) -> dict[str, Any]:
+        # A pygame window does not pickle; a copy opens its own when it renders.
+        state = self.__dict__.copy()
+        state["_window"] = None
+        state["_clock"] = None
+        return state
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
@@ -199,7 +227,10 @@ class F8StallEnv(gym.Env[np.ndarray, np.ndarray]):
                 'render_mode="human" needs pygame: pip install pygame'
             ) from e
         if self._window is None:
-            pygame.init()
+            if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+                # No screen to show it on: SDL's dummy driver renders off screen
+                # (check_env makes every advertised render mode, headless too).
+                os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
             pygame.display.init()
             self._window = pygame.display.set_mode((frame.shape[1], frame.shape[0]))
             pygame.display.set_caption(self.plant_spec.id)
@@ -215,5 +246,35 @@ class F8StallEnv(gym.Env[np.ndarray, np.ndarray]):
             import pygame
 
             pygame.display.quit()
-            pygame.quit()
             self._window = None
+
+
+def check_max_episode_steps(value: Any) -> int | None:
+    """``value`` as a positive int (numpy integers too), or None; ``ValueError`` naming
+    it otherwise."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"max_episode_steps={value!r}: must be a positive integer or None")
+    return int(value)
+
+
+def _outer_time_limit(env: F8StallEnv) -> int | None:
+    """The ``max_episode_steps`` of a ``TimeLimit`` wrapped around ``env`` and resetting
+    it now, if any.
+
+    ``gymnasium.make(id, max_episode_steps=N)`` wraps the env in a ``TimeLimit`` and
+    does not tell the env, so the env would not know that the step it returns is the
+    episode's last, and its ``info`` would lack the metrics. The wrapper's ``reset`` is
+    on the call stack of ``env.reset``: found there, once per episode, the env
+    truncates at the same step itself and reports the metrics.
+    """
+    frame = sys._getframe(2)
+    for _ in range(32):
+        if frame is None:
+            return None
+        owner = frame.f_locals.get("self")
+        if isinstance(owner, gym.wrappers.TimeLimit) and owner.unwrapped is env:
+            return int(owner._max_episode_steps)
+        frame = frame.f_back
+    return None

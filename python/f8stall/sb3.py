@@ -5,9 +5,12 @@ infos`` with a list of dicts, and an episode that ends is reset in the same step
 This adapter runs ``F8StallVectorEnv`` in ``AutoresetMode.SAME_STEP`` and translates:
 when sub-env ``i`` ends, ``obs[i]`` is already the next episode's first observation,
 ``infos[i]["terminal_observation"]`` the last one of the episode that ended and
-``infos[i]["TimeLimit.truncated"]`` is ``truncated and not terminated`` (what
-``DummyVecEnv`` reports, and what SB3's off-policy buffers and PPO's bootstrapping read).
-The protocol metrics of the episode (``recovered``, ``cost``, ...) come with them.
+``infos[i]["TimeLimit.truncated"]`` is ``truncated and not terminated`` (on every step,
+as ``DummyVecEnv`` reports it, and what SB3's off-policy buffers and PPO's
+bootstrapping read). The protocol metrics of the episode (``recovered``, ``cost``, ...)
+and SB3's ``episode`` (``r`` the return, ``l`` the steps, ``t`` the wall time since
+the adapter was made, as ``Monitor`` gives it) come with them, so SB3 logs
+``ep_rew_mean`` without a ``VecMonitor``.
 
 ```python
 from stable_baselines3 import PPO
@@ -24,6 +27,7 @@ package does not import this module.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -63,6 +67,7 @@ class F8StallSB3VecEnv(VecEnv):
         )
         self.env_id = env_id
         self._actions: np.ndarray | None = None
+        self._t_start = time.time()
         super().__init__(
             self.vector_env.num_envs,
             self.vector_env.single_observation_space,
@@ -104,7 +109,10 @@ class F8StallSB3VecEnv(VecEnv):
         actions, self._actions = self._actions, None
         obs, rewards, terminated, truncated, info = self.vector_env.step(actions)
         dones = terminated | truncated
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        time_limit = truncated & ~terminated
+        infos: list[dict[str, Any]] = [
+            {"TimeLimit.truncated": bool(time_limit[i])} for i in range(self.num_envs)
+        ]
         for key in _STEP_KEYS:
             if key in info:
                 for i in np.flatnonzero(info["_" + key]):
@@ -117,7 +125,11 @@ class F8StallSB3VecEnv(VecEnv):
                     if not key.startswith("_") and final_info["_" + key][i]:
                         episode[key] = _scalar(value[i])
                 episode["terminal_observation"] = info["final_obs"][i]
-                episode["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                episode["episode"] = {
+                    "r": float(info["_episode_return"][i]),
+                    "l": int(info["_episode_steps"][i]),
+                    "t": round(time.time() - self._t_start, 6),
+                }
                 self.reset_infos[i] = {}
         return obs, rewards.astype(np.float32), dones, infos
 
@@ -144,10 +156,22 @@ class F8StallSB3VecEnv(VecEnv):
         indices: VecEnvIndices = None,
         **method_kwargs: Any,
     ) -> list[Any]:
-        raise NotImplementedError(
-            f"env_method({method_name!r}): the native sub-envs are not Python envs; use "
-            "F8StallSB3VecEnv.vector_env, the F8StallVectorEnv behind it"
-        )
+        """``method_name`` of each sub-env in ``indices``, as ``DummyVecEnv`` calls it:
+        the native sub-envs answer ``episode_metrics`` (the protocol metrics so far)
+        and ``render`` (None: they do not render); for anything else use the vector env
+        behind it, ``F8StallSB3VecEnv.vector_env``."""
+        known = {
+            "episode_metrics": lambda i: self.vector_env.episode_metrics(i),
+            "render": lambda i: None,
+        }
+        if method_name not in known:
+            raise AttributeError(
+                f"env_method({method_name!r}): the native sub-envs have "
+                f"{sorted(known)}; use F8StallSB3VecEnv.vector_env for the rest"
+            )
+        return [
+            known[method_name](i, *method_args, **method_kwargs) for i in self._get_indices(indices)
+        ]
 
     def env_is_wrapped(
         self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None

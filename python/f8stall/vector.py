@@ -13,6 +13,8 @@ from gymnasium.vector.utils import batch_space
 from f8stall import _native
 from f8stall._initial import draw_initial_states, state_from_options
 from f8stall._spec import make_spec
+from f8stall.env import F8StallEnv, check_max_episode_steps
+from f8stall.typing import EpisodeMetrics
 
 
 class F8StallVectorEnv(VectorEnv):
@@ -44,7 +46,11 @@ class F8StallVectorEnv(VectorEnv):
     ...; ``recovery_time_s`` NaN when it has none) for those whose episode ended.
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    metadata = {
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+        "render_modes": [],
+        "render_fps": F8StallEnv.metadata["render_fps"],
+    }
 
     #: Initial states drawn ahead per sub-env, one numpy call for this many episodes.
     draws_ahead = 16
@@ -63,22 +69,33 @@ class F8StallVectorEnv(VectorEnv):
                 f"render_mode={render_mode!r}: the vector env does not render; render a "
                 'single env (gymnasium.make("F8Stall-v0", render_mode="rgb_array"))'
             )
-        mode = AutoresetMode(autoreset_mode)
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
             raise ValueError(
-                f"autoreset_mode={mode}: supported are AutoresetMode.NEXT_STEP and SAME_STEP"
+                f"autoreset_mode={autoreset_mode!r}: expected one of "
+                f"{[m.value for m in AutoresetMode]}"
+            ) from None
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or not 1 <= num_envs <= _native.MAX_ENVS
+        ):
+            raise ValueError(
+                f"num_envs={num_envs!r}: must be an integer from 1 to {_native.MAX_ENVS}"
             )
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
-            raise ValueError(f"num_envs={num_envs!r}: must be a positive integer")
         self.plant_spec = make_spec(env_id, kwargs)
-        horizon = self.plant_spec.max_episode_steps
-        max_steps = horizon if max_episode_steps is None else min(int(max_episode_steps), horizon)
         self._core = _native.VectorCore(
-            self.plant_spec, int(num_envs), max_steps, mode == AutoresetMode.SAME_STEP
+            self.plant_spec, int(num_envs), check_max_episode_steps(max_episode_steps), mode.value
         )
         self.num_envs = int(num_envs)
         self.autoreset_mode = mode
-        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
+        step_s = self.plant_spec.dt_s * self.plant_spec.action_repeat
+        self.metadata = {
+            **type(self).metadata,
+            "autoreset_mode": mode,
+            "render_fps": max(1, round(1.0 / step_s)),
+        }
         self.render_mode = None
         high = self._core.obs_high
         self.single_observation_space = spaces.Box(-high, high, dtype=np.float32)
@@ -86,12 +103,19 @@ class F8StallVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._seeds: list[int | None] = [None] * self.num_envs
 
     def _refill(self, indices: np.ndarray) -> None:
         draws = [
             draw_initial_states(self.plant_spec, self._rngs[i], self.draws_ahead) for i in indices
         ]
         self._core.push_initial_states([int(i) for i in indices], np.stack(draws))
+
+    @property
+    def np_random_seed(self) -> tuple[int | None, ...]:
+        """Each sub-env's seed, as ``SyncVectorEnv`` gives them (``-1`` where it was
+        seeded from entropy, as ``gymnasium.utils.seeding`` does)."""
+        return tuple(self._seeds)
 
     def reset(
         self,
@@ -101,7 +125,7 @@ class F8StallVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         if seed is None:
             seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)):
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             super().reset(seed=int(seed))
             seeds = [int(seed) + i for i in range(self.num_envs)]
         else:
@@ -115,14 +139,8 @@ class F8StallVectorEnv(VectorEnv):
         mask = options.pop("reset_mask", None)
         if mask is None:
             mask = np.ones(self.num_envs, dtype=np.bool_)
-        elif not (
-            isinstance(mask, np.ndarray)
-            and mask.dtype == np.bool_
-            and mask.shape == (self.num_envs,)
-        ):
-            raise ValueError(
-                f"reset option reset_mask must be a bool array of shape ({self.num_envs},)"
-            )
+        else:
+            _check_reset_mask(mask, self.num_envs)
         given = state_from_options(self.plant_spec, options)
         if given is not None:
             try:  # before anything changes
@@ -133,7 +151,7 @@ class F8StallVectorEnv(VectorEnv):
         reseeded = []
         for i in indices:
             if seeds[i] is not None or self._rngs[i] is None:
-                self._rngs[i], _ = seeding.np_random(seeds[i])
+                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
                 self._core.clear_queue(int(i))
                 reseeded.append(i)
         if reseeded:
@@ -169,13 +187,9 @@ class F8StallVectorEnv(VectorEnv):
                     "_altitude_m": stepped,
                 },
             )
-        ended_mask, metrics, final_obs = ended
-        step_info = {
-            "elevator_deg": elevator_deg,
-            "altitude_m": altitude_m,
-            **metrics,
-        }
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+        ended_mask = ended["mask"]
+        metrics = ended["metrics"]
+        if self.autoreset_mode != AutoresetMode.SAME_STEP:
             info: dict[str, Any] = {
                 "elevator_deg": elevator_deg,
                 "_elevator_deg": stepped,
@@ -190,10 +204,12 @@ class F8StallVectorEnv(VectorEnv):
         # episodes' (empty) reset infos for those sub-envs.
         running = stepped & ~ended_mask
         final = np.full(self.num_envs, None, dtype=object)
-        for row, i in enumerate(np.flatnonzero(ended_mask)):
-            final[i] = final_obs[row]
-        final_info = {}
-        for key, value in step_info.items():
+        final_obs = ended["final_obs"]
+        for i in np.flatnonzero(ended_mask):
+            final[i] = final_obs[i]
+        final_info: dict[str, Any] = {}
+        ending = {"elevator_deg": elevator_deg, "altitude_m": altitude_m, **metrics}
+        for key, value in ending.items():
             final_info[key] = value
             final_info["_" + key] = ended_mask
         info = {
@@ -205,13 +221,34 @@ class F8StallVectorEnv(VectorEnv):
             "_final_obs": ended_mask,
             "final_info": final_info,
             "_final_info": ended_mask,
+            # For adapters that report whole episodes (f8stall.sb3's ``episode``).
+            "_episode_return": ended["episode_return"],
+            "_episode_steps": ended["episode_steps"],
         }
         return obs, rewards, terminated, truncated, info
+
+    def episode_metrics(self, i: int) -> EpisodeMetrics:
+        """The protocol metrics of sub-env ``i``'s episode so far."""
+        return self._core.metrics(int(i))  # type: ignore[return-value]
 
     @property
     def states(self) -> np.ndarray:
         """The plant states ``(N, 4)`` float64 ``[alpha, theta, q, elevator]``."""
         return self._core.states()
+
+
+def _check_reset_mask(mask: Any, num_envs: int) -> None:
+    """The checks and exception types of Gymnasium's ``SyncVectorEnv``."""
+    if not isinstance(mask, np.ndarray):
+        raise TypeError(f"options['reset_mask'] must be a numpy array, got {type(mask)}")
+    if mask.shape != (num_envs,):
+        raise ValueError(f"options['reset_mask'] must have shape ({num_envs},), got {mask.shape}")
+    if mask.dtype != np.bool_:
+        raise TypeError(f"options['reset_mask'] must have dtype=np.bool_, got {mask.dtype}")
+    if not mask.any():
+        raise ValueError(
+            "options['reset_mask'] must contain at least one True value: nothing would be reset"
+        )
 
 
 __all__ = ["F8StallVectorEnv"]

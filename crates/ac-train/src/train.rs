@@ -422,6 +422,7 @@ impl Trainer {
             max_alpha0_deg: 45.0,
             scan_step_deg: step,
             resolution_deg: step / 4.0,
+            ..EnvelopeOptions::default()
         }
     }
 

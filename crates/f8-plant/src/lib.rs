@@ -8,6 +8,7 @@ pub mod batch;
 pub mod controller;
 pub mod cost;
 pub mod elevator;
+pub mod env;
 pub mod envelope;
 mod isa;
 pub mod lqr;
@@ -21,7 +22,8 @@ pub mod spec;
 
 pub use controller::{classical, Controller, GarrardJordan, Linear};
 pub use elevator::{Actuator, Elevator};
-pub use envelope::{envelope, Envelope, EnvelopeOptions};
+pub use env::{Autoreset, Env, EnvError, VectorEnv};
+pub use envelope::{envelope, envelope_of, Criterion, Envelope, EnvelopeError, EnvelopeOptions};
 pub use model::Model;
 pub use plant::{Plant, PlantState, Sensitivities, StepOutput};
 pub use protocol::{run, run_from_alpha, simulate, Metrics, Recorder, STALL_ALPHA_DEG};

@@ -4,6 +4,10 @@
 use serde::{Deserialize, Serialize};
 
 use crate::controller::Controller;
+use crate::env::fly::Flight;
+use crate::env::rules::flat;
+use crate::env::single::Env;
+use crate::env::tally::{Tally, TallyRules};
 use crate::plant::{PlantState, StepOutput};
 use crate::spec::EnvSpec;
 
@@ -26,66 +30,32 @@ pub struct Metrics {
     pub altitude_loss_m: f64,
     pub peak_elevator_deg: f64,
     pub time_at_elevator_limit_s: f64,
+    /// Control intervals flown.
     pub steps: usize,
+    /// The angle of attack the flight ended at (the no-departure criterion's).
+    pub final_alpha_deg: f64,
 }
 
 /// Accumulates the metrics step by step, so that the Gymnasium env and the native
-/// protocol compute them with the same code.
-#[derive(Debug, Clone)]
+/// protocol compute them with the same code (`env::tally`, which the vector env's
+/// arrays of tallies run too).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Recorder {
-    dt_s: f64,
-    stall_rad: f64,
-    /// At the limit from here on (to rounding).
-    at_limit_rad: f64,
-    band_rad: f64,
-    tolerance_rad: f64,
-    full_state: bool,
-    steps: usize,
-    cost: f64,
-    altitude_m: f64,
-    min_altitude_m: f64,
-    peak_alpha_rad: f64,
-    steps_above_stall: usize,
-    steps_at_limit: usize,
-    peak_elevator_rad: f64,
-    /// Index of the last sample outside the band (0 = the initial state).
-    last_outside_band: Option<usize>,
+    rules: TallyRules,
+    tally: Tally,
     last: PlantState,
-    diverged: bool,
-}
-
-/// Some component past `bound`, or not a number; the elevator counts with the lag.
-/// Branch-free: the vector env records thousands of sub-envs per step.
-#[inline(always)]
-fn outside(state: &PlantState, bound: f64, full_state: bool) -> bool {
-    let inside = (state[0].abs() <= bound)
-        & (state[1].abs() <= bound)
-        & (state[2].abs() <= bound)
-        & (!full_state | (state[3].abs() <= bound));
-    !inside
 }
 
 impl Recorder {
     pub fn new(spec: &EnvSpec, initial: &PlantState) -> Recorder {
-        let band_rad = spec.recovery.band_deg.to_radians();
+        Recorder::with_rules(TallyRules::new(spec), initial)
+    }
+
+    pub(crate) fn with_rules(rules: TallyRules, initial: &PlantState) -> Recorder {
         Recorder {
-            dt_s: spec.dt_s,
-            stall_rad: STALL_ALPHA_DEG.to_radians(),
-            at_limit_rad: spec.elevator_limit_deg.to_radians() * (1.0 - 1e-9),
-            band_rad,
-            tolerance_rad: spec.recovery.tolerance_deg.to_radians(),
-            full_state: spec.actuator != crate::elevator::Actuator::Ideal,
-            steps: 0,
-            cost: 0.0,
-            altitude_m: 0.0,
-            min_altitude_m: 0.0,
-            peak_alpha_rad: initial[0],
-            steps_above_stall: 0,
-            steps_at_limit: 0,
-            peak_elevator_rad: 0.0,
-            last_outside_band: outside(initial, band_rad, false).then_some(0),
+            tally: rules.start(&flat(initial)),
+            rules,
             last: *initial,
-            diverged: false,
         }
     }
 
@@ -100,49 +70,36 @@ impl Recorder {
         out: &StepOutput,
         diverged: bool,
     ) {
-        self.steps += 1;
-        self.cost += out.cost;
-        self.altitude_m += out.altitude_change_m;
-        self.min_altitude_m = self.min_altitude_m.min(self.altitude_m);
-        self.peak_alpha_rad = self.peak_alpha_rad.max(out.state[0]);
-        self.steps_above_stall += (start_alpha_rad > self.stall_rad) as usize;
-        let e = applied_elevator_rad.abs();
-        self.peak_elevator_rad = self.peak_elevator_rad.max(e);
-        self.steps_at_limit += (e >= self.at_limit_rad) as usize;
-        if outside(&out.state, self.band_rad, self.full_state) {
-            self.last_outside_band = Some(self.steps);
-        }
+        self.tally = self.rules.record(
+            &self.tally,
+            start_alpha_rad,
+            applied_elevator_rad,
+            &flat(&out.state),
+            out.cost,
+            out.altitude_change_m,
+            diverged,
+        );
         self.last = out.state;
-        self.diverged |= diverged;
     }
 
     pub fn cost(&self) -> f64 {
-        self.cost
+        self.tally.cost
     }
 
     pub fn altitude_m(&self) -> f64 {
-        self.altitude_m
+        self.tally.altitude_m
+    }
+
+    pub fn steps(&self) -> usize {
+        self.tally.steps
+    }
+
+    pub fn diverged(&self) -> bool {
+        self.tally.diverged
     }
 
     pub fn finish(&self) -> Metrics {
-        let recovered = !self.diverged && !outside(&self.last, self.tolerance_rad, self.full_state);
-        let in_band = !self.diverged && !outside(&self.last, self.band_rad, self.full_state);
-        let recovery_time_s = in_band.then(|| match self.last_outside_band {
-            None => 0.0,
-            Some(k) => (k + 1) as f64 * self.dt_s,
-        });
-        Metrics {
-            recovered,
-            diverged: self.diverged,
-            cost: self.cost,
-            recovery_time_s,
-            peak_alpha_deg: self.peak_alpha_rad.to_degrees(),
-            time_above_stall_s: self.steps_above_stall as f64 * self.dt_s,
-            altitude_loss_m: -self.min_altitude_m,
-            peak_elevator_deg: self.peak_elevator_rad.to_degrees(),
-            time_at_elevator_limit_s: self.steps_at_limit as f64 * self.dt_s,
-            steps: self.steps,
-        }
+        self.rules.finish(&self.tally, &flat(&self.last))
     }
 }
 
@@ -157,63 +114,61 @@ pub struct Sample {
     pub cost: f64,
 }
 
-/// The elevator the tail actually has over the interval that ended in `out`.
-fn applied_elevator(spec: &EnvSpec, out: &StepOutput, command_rad: f64) -> f64 {
-    if spec.actuator == crate::elevator::Actuator::Ideal {
-        spec.elevator().saturate(command_rad)
-    } else {
-        out.state[3]
-    }
-}
-
-/// Fly `controller` from `initial`, optionally keeping the time history.
+/// Fly `controller` from `initial` through the env core, optionally keeping the
+/// time history: the controller decides every `action_repeat` intervals.
 fn fly(
     spec: &EnvSpec,
     controller: &dyn Controller,
     initial: &PlantState,
     keep: bool,
-) -> (Metrics, Vec<Sample>) {
-    let plant = spec.plant();
-    let mut recorder = Recorder::new(spec, initial);
-    let mut state = *initial;
+) -> (Flight, Vec<Sample>) {
+    let mut env = Env::new(spec);
+    env.reset(*initial);
     let mut history = Vec::new();
-    for k in 0..spec.max_episode_steps() {
-        let command = controller.command(&state);
-        let out = plant.step(&state, command);
-        let applied = applied_elevator(spec, &out, command);
-        let diverged = spec.divergence.diverged(&out.state);
+    loop {
+        let state = *env.state();
+        let before = (env.intervals(), env.altitude_m(), env.cost());
+        let t = env
+            .step_command(controller.command(&state))
+            .expect("the episode runs until it ends");
         if keep {
             history.push(Sample {
-                t_s: k as f64 * spec.dt_s,
+                t_s: before.0 as f64 * spec.dt_s,
                 state,
-                elevator_rad: applied,
-                altitude_m: recorder.altitude_m(),
-                cost: recorder.cost(),
+                elevator_rad: t.elevator_rad,
+                altitude_m: before.1,
+                cost: before.2,
             });
         }
-        recorder.record(state[0], applied, &out, diverged);
-        state = out.state;
-        if diverged {
+        if t.terminated || t.truncated {
             break;
         }
     }
-    let metrics = recorder.finish();
+    let metrics = env.metrics().expect("the env was reset");
     if keep {
-        let elevator_rad = history.last().map_or(0.0, |s| s.elevator_rad);
         history.push(Sample {
             t_s: metrics.steps as f64 * spec.dt_s,
-            state,
-            elevator_rad,
-            altitude_m: recorder.altitude_m(),
-            cost: recorder.cost(),
+            state: *env.state(),
+            elevator_rad: env.elevator_rad(),
+            altitude_m: env.altitude_m(),
+            cost: env.cost(),
         });
     }
-    (metrics, history)
+    let flight = Flight {
+        metrics,
+        episode_return: env.episode_return(),
+    };
+    (flight, history)
+}
+
+/// The protocol's metrics and return for `controller` from `initial`.
+pub fn fly_one(spec: &EnvSpec, controller: &dyn Controller, initial: &PlantState) -> Flight {
+    fly(spec, controller, initial, false).0
 }
 
 /// The protocol's metrics for `controller` from `initial`.
 pub fn run(spec: &EnvSpec, controller: &dyn Controller, initial: &PlantState) -> Metrics {
-    fly(spec, controller, initial, false).0
+    fly_one(spec, controller, initial).metrics
 }
 
 /// The metrics and the time history.
@@ -222,7 +177,8 @@ pub fn simulate(
     controller: &dyn Controller,
     initial: &PlantState,
 ) -> (Metrics, Vec<Sample>) {
-    fly(spec, controller, initial, true)
+    let (flight, history) = fly(spec, controller, initial, true);
+    (flight.metrics, history)
 }
 
 /// The protocol from `alpha0_deg` with theta = q = 0 and the elevator at neutral.

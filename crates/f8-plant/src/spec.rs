@@ -117,6 +117,9 @@ fn default_dt() -> f64 {
 fn default_substeps() -> u32 {
     1
 }
+fn default_action_repeat() -> u32 {
+    1
+}
 fn default_horizon() -> f64 {
     30.0
 }
@@ -143,6 +146,9 @@ pub struct EnvSpec {
     pub dt_s: f64,
     #[serde(default = "default_substeps")]
     pub substeps: u32,
+    /// Control intervals of `dt_s` one env step holds the agent's command over.
+    #[serde(default = "default_action_repeat")]
+    pub action_repeat: u32,
     #[serde(default = "default_horizon")]
     pub horizon_s: f64,
     #[serde(default = "default_limit")]
@@ -191,6 +197,15 @@ impl EnvSpec {
     pub fn from_toml_str(text: &str) -> Result<EnvSpec, SpecError> {
         let spec: EnvSpec =
             toml::from_str(text).map_err(|e| SpecError(format!("malformed env spec: {e}")))?;
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// A spec from its JSON form (`serde_json::to_string` of an `EnvSpec`), checked as
+    /// a file is.
+    pub fn from_json_str(text: &str) -> Result<EnvSpec, SpecError> {
+        let spec: EnvSpec = serde_json::from_str(text)
+            .map_err(|e| SpecError(format!("malformed env spec JSON: {e}")))?;
         spec.validate()?;
         Ok(spec)
     }
@@ -289,6 +304,12 @@ impl EnvSpec {
         positive("horizon_s", self.horizon_s)?;
         if self.substeps == 0 {
             return Err(SpecError("substeps = 0: must be at least 1".into()));
+        }
+        if !(1..=1000).contains(&self.action_repeat) {
+            return Err(SpecError(format!(
+                "action_repeat = {}: must be an integer from 1 to 1000",
+                self.action_repeat
+            )));
         }
         if self.horizon_s < self.dt_s {
             return Err(SpecError(format!(

@@ -1,26 +1,49 @@
-//! `NativeController`: any `f8_plant::Controller` behind an `Arc`, for Python.
-//!
-//! To expose another Rust controller (e.g. the adaptive critic's trained policy of
-//! `ac-train`), construct it in a `#[pyfunction]` and return
-//! `NativeController::new(Arc::new(policy))`: the policies, `run_protocol` and
-//! `envelope` of the Python package then take it like the classical laws.
+//! `NativeController`: an `f8_plant::Controller` (a classical law, or the adaptive
+//! critic's trained policy) for Python, with what it takes to rebuild it when pickled.
 
 use std::sync::Arc;
 
 use f8_plant::{Controller, GarrardJordan, Linear, PlantState};
 use numpy::{PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+
+/// How to build the controller again (a pickle carries this, not the law).
+#[derive(Clone)]
+enum Kind {
+    Law(&'static str),
+    /// The policy file's JSON text.
+    AdaptiveCritic(Arc<String>),
+}
 
 #[pyclass(module = "f8stall._native", frozen)]
 #[derive(Clone)]
 pub struct NativeController {
     inner: Arc<dyn Controller>,
+    kind: Kind,
 }
 
 impl NativeController {
-    pub fn new(inner: Arc<dyn Controller>) -> NativeController {
-        NativeController { inner }
+    fn law(name: &'static str) -> NativeController {
+        let inner: Arc<dyn Controller> = match name {
+            "linear" => Arc::new(Linear::paper()),
+            "2nd order" => Arc::new(GarrardJordan::second_order()),
+            _ => Arc::new(GarrardJordan::third_order()),
+        };
+        NativeController {
+            inner,
+            kind: Kind::Law(name),
+        }
+    }
+
+    /// The adaptive critic's policy, rebuilt from `json` when unpickled.
+    pub fn adaptive_critic(policy: ac_train::Policy) -> NativeController {
+        let json = Arc::new(policy.file().to_json());
+        NativeController {
+            inner: Arc::new(policy),
+            kind: Kind::AdaptiveCritic(json),
+        }
     }
 
     pub fn controller(&self) -> &dyn Controller {
@@ -33,6 +56,8 @@ fn state_from(values: &[f64]) -> PlantState {
     PlantState::new(values[0], values[1], values[2], e)
 }
 
+/// Row by row: the law's command over the limit, clipped to [-1, 1]; a row with a
+/// non-number is an error naming it (a law would turn it into a NaN action).
 fn fill_actions<T: numpy::Element + Copy + Into<f64>>(
     c: &dyn Controller,
     obs: &Bound<'_, PyArrayDyn<T>>,
@@ -41,12 +66,16 @@ fn fill_actions<T: numpy::Element + Copy + Into<f64>>(
 ) -> PyResult<()> {
     let view = obs.readonly();
     let a = view.as_array();
-    let n = out.len();
-    let width = a.len() / n.max(1);
     let mut row = [0f64; 4];
-    for (i, chunk) in a.iter().collect::<Vec<_>>().chunks(width).enumerate() {
-        for (r, v) in row.iter_mut().zip(chunk.iter()) {
-            *r = (**v).into();
+    for (i, obs_row) in a.outer_iter().enumerate() {
+        let width = obs_row.len();
+        for (r, v) in row.iter_mut().zip(obs_row.iter()) {
+            *r = (*v).into();
+        }
+        if let Some(bad) = row[..width].iter().find(|v| !v.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "observation {i} holds {bad}: the law needs finite states"
+            )));
         }
         let u = c.command(&state_from(&row[..width]));
         out[i] = (u / limit_rad).clamp(-1.0, 1.0) as f32;
@@ -59,19 +88,49 @@ impl NativeController {
     /// The paper's LQR law `u = -K x` (K from the CARE of the linearisation).
     #[staticmethod]
     fn linear() -> NativeController {
-        NativeController::new(Arc::new(Linear::paper()))
+        NativeController::law("linear")
     }
 
     /// Garrard and Jordan's second-order law.
     #[staticmethod]
     fn second_order() -> NativeController {
-        NativeController::new(Arc::new(GarrardJordan::second_order()))
+        NativeController::law("2nd order")
     }
 
     /// Garrard and Jordan's third-order law.
     #[staticmethod]
     fn third_order() -> NativeController {
-        NativeController::new(Arc::new(GarrardJordan::third_order()))
+        NativeController::law("3rd order")
+    }
+
+    /// The adaptive critic's policy from the JSON text of its policy file.
+    #[staticmethod]
+    fn from_policy_json(text: &str) -> PyResult<NativeController> {
+        let file = ac_train::PolicyFile::from_json(text).map_err(PyValueError::new_err)?;
+        let policy =
+            ac_train::Policy::from_file(file).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(NativeController::adaptive_critic(policy))
+    }
+
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let ty = py.get_type::<NativeController>();
+        Ok(match &self.kind {
+            Kind::Law(name) => {
+                let ctor = match *name {
+                    "linear" => "linear",
+                    "2nd order" => "second_order",
+                    _ => "third_order",
+                };
+                (ty.getattr(ctor)?, PyTuple::empty(py))
+            }
+            Kind::AdaptiveCritic(json) => (
+                ty.getattr("from_policy_json")?,
+                PyTuple::new(py, [json.as_str()])?,
+            ),
+        })
     }
 
     #[getter]
@@ -88,12 +147,17 @@ impl NativeController {
                 state.len()
             )));
         }
+        if let Some(bad) = state.iter().find(|v| !v.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "state {state:?}: {bad} is not a finite number"
+            )));
+        }
         Ok(self.inner.command(&state_from(&state)))
     }
 
     /// Actions in the env's units (command / limit, clipped to [-1, 1]) for a batch of
-    /// observations `(n, 3)` or `(n, 4)`, float32 or float64; returns `(n, 1)`
-    /// float32.
+    /// observations `(n, 3)` or `(n, 4)`, float32 or float64 (n may be 0); returns
+    /// `(n, 1)` float32.
     fn actions<'py>(
         &self,
         py: Python<'py>,
@@ -105,7 +169,7 @@ impl NativeController {
         } else if let Ok(a) = obs.cast::<PyArrayDyn<f64>>() {
             a.shape().to_vec()
         } else {
-            return Err(PyValueError::new_err(
+            return Err(PyTypeError::new_err(
                 "observations must be a float32 or float64 numpy array",
             ));
         };
@@ -119,17 +183,15 @@ impl NativeController {
                 "elevator_limit_rad = {elevator_limit_rad}: must be a positive finite number"
             )));
         }
-        let out = PyArray2::<f32>::zeros(py, [shape[0], 1], false);
-        {
-            let mut rw = out.readwrite();
-            let slice = rw.as_slice_mut().expect("a new array is contiguous");
-            if let Ok(a) = obs.cast::<PyArrayDyn<f32>>() {
-                fill_actions(self.controller(), a, elevator_limit_rad, slice)?;
-            } else if let Ok(a) = obs.cast::<PyArrayDyn<f64>>() {
-                fill_actions(self.controller(), a, elevator_limit_rad, slice)?;
-            }
+        let mut out = vec![0f32; shape[0]];
+        if let Ok(a) = obs.cast::<PyArrayDyn<f32>>() {
+            fill_actions(self.controller(), a, elevator_limit_rad, &mut out)?;
+        } else if let Ok(a) = obs.cast::<PyArrayDyn<f64>>() {
+            fill_actions(self.controller(), a, elevator_limit_rad, &mut out)?;
         }
-        Ok(out)
+        let arr = numpy::ndarray::Array2::from_shape_vec((shape[0], 1), out)
+            .expect("one action per observation");
+        Ok(PyArray2::from_owned_array(py, arr))
     }
 
     fn __repr__(&self) -> String {

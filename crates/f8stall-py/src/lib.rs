@@ -7,6 +7,7 @@ use pyo3::prelude::*;
 mod action;
 mod controller;
 mod env;
+mod errors;
 mod metrics;
 mod policy;
 mod protocol;
@@ -18,6 +19,7 @@ pub use controller::NativeController;
 #[pymodule]
 #[pyo3(name = "_native")]
 fn f8stall_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("SpecError", m.py().get_type::<errors::SpecError>())?;
     m.add_class::<spec::Spec>()?;
     m.add_class::<env::EnvCore>()?;
     m.add_class::<vector::VectorCore>()?;
@@ -28,6 +30,7 @@ fn f8stall_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(protocol::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(protocol::envelope, m)?)?;
     m.add("STALL_ALPHA_DEG", f8_plant::STALL_ALPHA_DEG)?;
+    m.add("MAX_ENVS", f8_plant::env::MAX_ENVS)?;
     m.add("METRIC_NAMES", metrics::METRIC_NAMES.to_vec())?;
     Ok(())
 }

@@ -5,7 +5,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 /// The keys the env's `info` and `run_protocol` carry, in this order.
-pub const METRIC_NAMES: [&str; 10] = [
+pub const METRIC_NAMES: [&str; 11] = [
     "recovered",
     "diverged",
     "cost",
@@ -16,16 +16,20 @@ pub const METRIC_NAMES: [&str; 10] = [
     "peak_elevator_deg",
     "time_at_elevator_limit_s",
     "steps",
+    "final_alpha_deg",
 ];
 
-/// Adds the metrics to `dict` (`recovery_time_s` is None when the state does not end
-/// in the recovery band).
+/// Adds the metrics to `dict`. `recovery_time_s` is NaN when the state does not end
+/// in the recovery band: a float either way, so that vector envs batch it as one.
 pub fn add_metrics(dict: &Bound<'_, PyDict>, m: &Metrics) -> PyResult<()> {
     let py = dict.py();
     dict.set_item(pyo3::intern!(py, "recovered"), m.recovered)?;
     dict.set_item(pyo3::intern!(py, "diverged"), m.diverged)?;
     dict.set_item(pyo3::intern!(py, "cost"), m.cost)?;
-    dict.set_item(pyo3::intern!(py, "recovery_time_s"), m.recovery_time_s)?;
+    dict.set_item(
+        pyo3::intern!(py, "recovery_time_s"),
+        m.recovery_time_s.unwrap_or(f64::NAN),
+    )?;
     dict.set_item(pyo3::intern!(py, "peak_alpha_deg"), m.peak_alpha_deg)?;
     dict.set_item(
         pyo3::intern!(py, "time_above_stall_s"),
@@ -38,11 +42,22 @@ pub fn add_metrics(dict: &Bound<'_, PyDict>, m: &Metrics) -> PyResult<()> {
         m.time_at_elevator_limit_s,
     )?;
     dict.set_item(pyo3::intern!(py, "steps"), m.steps)?;
+    dict.set_item(pyo3::intern!(py, "final_alpha_deg"), m.final_alpha_deg)?;
     Ok(())
 }
 
 pub fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
     let dict = PyDict::new(py);
     add_metrics(&dict, m)?;
+    Ok(dict)
+}
+
+/// The metrics and the undiscounted `return` of a flight: `run_protocol`'s answer.
+pub fn flight_dict<'py>(
+    py: Python<'py>,
+    f: &f8_plant::env::Flight,
+) -> PyResult<Bound<'py, PyDict>> {
+    let dict = metrics_dict(py, &f.metrics)?;
+    dict.set_item(pyo3::intern!(py, "return"), f.episode_return)?;
     Ok(dict)
 }

@@ -2,7 +2,6 @@
 //! native controller, with the spec it was trained for.
 
 use std::path::PathBuf;
-use std::sync::Arc;
 
 use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
@@ -25,5 +24,5 @@ pub fn load_policy(path: PathBuf) -> PyResult<(NativeController, Spec)> {
     let spec = Spec {
         inner: policy.spec().clone(),
     };
-    Ok((NativeController::new(Arc::new(policy)), spec))
+    Ok((NativeController::adaptive_critic(policy), spec))
 }

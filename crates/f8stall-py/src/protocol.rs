@@ -1,33 +1,142 @@
-//! The stall-recovery protocol and the envelope search of `f8-plant`, run natively for
-//! a `NativeController` (with the GIL released).
+//! The stall-recovery protocol and the envelope search of `f8-plant` for Python: a
+//! `NativeController` is flown natively (GIL released), any other policy with an
+//! SB3-style `predict` through the same batched flights, its actions from the
+//! observations the env shows.
 
-use f8_plant::{EnvelopeOptions, PlantState};
-use numpy::PyArray1;
+use f8_plant::env::{fly_batch, BatchPolicy, ControllerPolicy, FlyError, PolicyInput};
+use f8_plant::{Criterion, EnvelopeOptions, PlantState};
+use numpy::{PyArray1, PyArray2};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyList};
 
+use crate::action;
 use crate::controller::NativeController;
-use crate::metrics::metrics_dict;
+use crate::errors::{env_error, envelope_error};
+use crate::metrics::{flight_dict, metrics_dict};
 use crate::spec::{plant_state, Spec};
 
-/// The protocol's metrics for `controller` from `state` (see `Spec` for the state's
-/// form).
+/// A Python object with `predict(obs, state=, episode_start=, deterministic=True)`,
+/// flown in batches: one observation `(d,)` when a single flight is flown (as an
+/// env would give it), `(n, d)` for more.
+struct PyPolicy<'py> {
+    policy: Bound<'py, PyAny>,
+    state: Py<PyAny>,
+    actions: Vec<f64>,
+}
+
+impl<'py> PyPolicy<'py> {
+    fn new(policy: Bound<'py, PyAny>) -> PyResult<PyPolicy<'py>> {
+        if !policy.hasattr("predict")? {
+            return Err(pyo3::exceptions::PyTypeError::new_err(format!(
+                "policy {} has no predict(observation, state=None, episode_start=None, \
+                 deterministic=True): give an SB3 model, an f8stall policy or an object with one",
+                f8_plant::env::error::cut(&policy.repr()?.to_string())
+            )));
+        }
+        let py = policy.py();
+        Ok(PyPolicy {
+            policy,
+            state: py.None(),
+            actions: Vec::new(),
+        })
+    }
+}
+
+impl BatchPolicy for PyPolicy<'_> {
+    type Error = PyErr;
+
+    fn commands(&mut self, input: &PolicyInput<'_>, out: &mut [f64]) -> PyResult<()> {
+        let py = self.policy.py();
+        let (n, d) = (input.states.len(), input.obs_dim);
+        let obs = numpy::ndarray::Array2::from_shape_vec((n, d), input.observations.to_vec())
+            .expect("n rows of obs_dim");
+        let starts = PyArray1::from_slice(py, input.episode_start);
+        let obs_py = if n == 1 {
+            PyArray2::from_owned_array(py, obs).call_method1("reshape", (d,))?
+        } else {
+            PyArray2::from_owned_array(py, obs).into_any()
+        };
+        let kwargs = PyDict::new(py);
+        kwargs.set_item("state", self.state.bind(py))?;
+        kwargs.set_item("episode_start", starts)?;
+        kwargs.set_item("deterministic", true)?;
+        let answer = self
+            .policy
+            .call_method("predict", (obs_py,), Some(&kwargs))?;
+        let (actions, state): (Bound<'_, PyAny>, Bound<'_, PyAny>) =
+            answer.extract().map_err(|_| {
+                PyValueError::new_err("predict() must return (action, state), as SB3's does")
+            })?;
+        self.state = state.unbind();
+        self.actions.resize(n, 0.0);
+        action::batch(&actions, &mut self.actions)?;
+        for (i, ((c, &a), &flying)) in out
+            .iter_mut()
+            .zip(&self.actions)
+            .zip(input.flying)
+            .enumerate()
+        {
+            if !flying {
+                *c = 0.0;
+                continue;
+            }
+            if !a.is_finite() {
+                return Err(PyValueError::new_err(format!(
+                    "predict() gave action {a} for flight {i}: actions must be finite"
+                )));
+            }
+            *c = input.rules.command(a);
+        }
+        Ok(())
+    }
+}
+
+fn fly_error(e: FlyError<PyErr>) -> PyErr {
+    match e {
+        FlyError::Policy(e) => e,
+        FlyError::Env(e) => env_error(e),
+    }
+}
+
+fn never(e: FlyError<std::convert::Infallible>) -> PyErr {
+    match e {
+        FlyError::Policy(never) => match never {},
+        FlyError::Env(e) => env_error(e),
+    }
+}
+
+fn initial_states(spec: &Spec, states: Vec<Vec<f64>>) -> PyResult<Vec<PlantState>> {
+    states.iter().map(|s| plant_state(&spec.inner, s)).collect()
+}
+
+/// The protocol's metrics and `return` for `policy` (a `NativeController` or any
+/// object with `predict`) from each of `states`: a list of dicts.
 #[pyfunction]
 pub fn run_protocol<'py>(
     py: Python<'py>,
     spec: &Spec,
-    controller: &NativeController,
-    state: Vec<f64>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let initial = plant_state(&spec.inner, &state)?;
-    let c = controller.clone();
-    let m = py.detach(|| f8_plant::run(&spec.inner, c.controller(), &initial));
-    metrics_dict(py, &m)
+    policy: &Bound<'py, PyAny>,
+    states: Vec<Vec<f64>>,
+) -> PyResult<Bound<'py, PyList>> {
+    let initial = initial_states(spec, states)?;
+    let flights = if let Ok(c) = policy.cast::<NativeController>() {
+        let c = c.get().clone();
+        let spec = &spec.inner;
+        py.detach(|| fly_batch(spec, &initial, &mut ControllerPolicy(c.controller())))
+            .map_err(never)?
+    } else {
+        fly_batch(&spec.inner, &initial, &mut PyPolicy::new(policy.clone())?).map_err(fly_error)?
+    };
+    let out = PyList::empty(py);
+    for f in &flights {
+        out.append(flight_dict(py, f)?)?;
+    }
+    Ok(out)
 }
 
 /// The metrics and the time history: a dict of arrays `t_s, alpha, theta, q,
-/// elevator_rad, altitude_m, cost` (one sample per control interval and the final
-/// state).
+/// elevator_rad, altitude_m, cost` (one sample per env step and the final state).
 #[pyfunction]
 pub fn simulate<'py>(
     py: Python<'py>,
@@ -52,46 +161,41 @@ pub fn simulate<'py>(
     Ok((metrics_dict(py, &m)?, h))
 }
 
-/// The recovery envelope (see `f8_plant::envelope`): `{alpha0_deg,
-/// first_failure_deg, islands_deg}`.
+/// The recovery envelope (see `f8_plant::envelope_of`) of `policy` (a
+/// `NativeController` or any object with `predict`) under `criterion` ("strict",
+/// "practical" or "no_departure"): `{alpha0_deg, first_failure_deg, islands_deg,
+/// criterion}`.
 #[pyfunction]
-#[pyo3(signature = (spec, controller, max_alpha0_deg = 45.0, scan_step_deg = 0.05, resolution_deg = 0.01))]
+#[pyo3(signature = (spec, policy, max_alpha0_deg = 45.0, scan_step_deg = 0.05, resolution_deg = 0.01, criterion = "strict"))]
 pub fn envelope<'py>(
     py: Python<'py>,
     spec: &Spec,
-    controller: &NativeController,
+    policy: &Bound<'py, PyAny>,
     max_alpha0_deg: f64,
     scan_step_deg: f64,
     resolution_deg: f64,
+    criterion: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
-    for (key, v) in [
-        ("max_alpha0_deg", max_alpha0_deg),
-        ("scan_step_deg", scan_step_deg),
-        ("resolution_deg", resolution_deg),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(pyo3::exceptions::PyValueError::new_err(format!(
-                "{key} = {v}: must be a positive finite number"
-            )));
-        }
-    }
-    // The scan flies alpha0 up to max_alpha0_deg: it must be a valid initial state.
-    plant_state(
-        &spec.inner,
-        PlantState::new(max_alpha0_deg.to_radians(), 0.0, 0.0, 0.0)
-            .xyz()
-            .as_slice(),
-    )?;
     let options = EnvelopeOptions {
         max_alpha0_deg,
         scan_step_deg,
         resolution_deg,
+        criterion: Criterion::from_name(criterion).map_err(envelope_error)?,
     };
-    let c = controller.clone();
-    let e = py.detach(|| f8_plant::envelope(&spec.inner, c.controller(), &options));
+    options.validate(&spec.inner).map_err(envelope_error)?;
+    let e = if let Ok(c) = policy.cast::<NativeController>() {
+        let c = c.get().clone();
+        let s = &spec.inner;
+        py.detach(|| f8_plant::envelope_of(s, &mut ControllerPolicy(c.controller()), &options))
+            .map_err(never)?
+    } else {
+        f8_plant::envelope_of(&spec.inner, &mut PyPolicy::new(policy.clone())?, &options)
+            .map_err(fly_error)?
+    };
     let d = PyDict::new(py);
     d.set_item("alpha0_deg", e.alpha0_deg)?;
     d.set_item("first_failure_deg", e.first_failure_deg)?;
     d.set_item("islands_deg", e.islands_deg)?;
+    d.set_item("criterion", e.criterion.name())?;
     Ok(d)
 }

@@ -3,17 +3,15 @@
 
 use f8_plant::spec::BUILTIN_SPEC_SOURCES;
 use f8_plant::{EnvSpec, PlantState};
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+
+use crate::errors::{spec_error, state_error};
 
 #[pyclass(module = "f8stall._native", frozen)]
 #[derive(Clone)]
 pub struct Spec {
     pub inner: EnvSpec,
-}
-
-fn value_error(e: f8_plant::SpecError) -> PyErr {
-    PyValueError::new_err(e.0)
 }
 
 #[pymethods]
@@ -23,7 +21,7 @@ impl Spec {
     fn builtin(id: &str) -> PyResult<Spec> {
         EnvSpec::builtin(id)
             .map(|inner| Spec { inner })
-            .map_err(value_error)
+            .map_err(spec_error)
     }
 
     /// A spec from the text of an `envs/*.toml` file.
@@ -31,7 +29,7 @@ impl Spec {
     fn from_toml(text: &str) -> PyResult<Spec> {
         EnvSpec::from_toml_str(text)
             .map(|inner| Spec { inner })
-            .map_err(value_error)
+            .map_err(spec_error)
     }
 
     /// This spec with top-level keys replaced by those of a JSON object.
@@ -39,7 +37,28 @@ impl Spec {
         self.inner
             .with_overrides_json(overrides_json)
             .map(|inner| Spec { inner })
-            .map_err(value_error)
+            .map_err(spec_error)
+    }
+
+    /// A spec from `to_json()`'s text, checked as a file is.
+    #[staticmethod]
+    fn from_json(text: &str) -> PyResult<Spec> {
+        EnvSpec::from_json_str(text)
+            .map(|inner| Spec { inner })
+            .map_err(spec_error)
+    }
+
+    /// Pickles as its JSON text.
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let rebuild = py.get_type::<Spec>().getattr("from_json")?;
+        Ok((rebuild, PyTuple::new(py, [self.to_json()])?))
+    }
+
+    fn __eq__(&self, other: &Spec) -> bool {
+        self.inner == other.inner
     }
 
     fn to_json(&self) -> String {
@@ -70,6 +89,11 @@ impl Spec {
     fn substeps(&self) -> u32 {
         self.inner.substeps
     }
+    /// Control intervals of `dt_s` one env step holds the command over.
+    #[getter]
+    fn action_repeat(&self) -> u32 {
+        self.inner.action_repeat
+    }
     #[getter]
     fn horizon_s(&self) -> f64 {
         self.inner.horizon_s
@@ -82,8 +106,14 @@ impl Spec {
     fn divergence_penalty(&self) -> f64 {
         self.inner.divergence_penalty
     }
+    /// Env steps in the horizon (`horizon_s / (dt_s * action_repeat)`, rounded up).
     #[getter]
     fn max_episode_steps(&self) -> usize {
+        f8_plant::env::Rules::new(&self.inner).horizon_steps()
+    }
+    /// Control intervals of `dt_s` in the horizon.
+    #[getter]
+    fn horizon_intervals(&self) -> usize {
         self.inner.max_episode_steps()
     }
     /// 3, or 4 with a lagged actuator (its position is then a state).
@@ -125,41 +155,5 @@ pub fn builtin_spec_ids() -> Vec<&'static str> {
 /// A plant state from `[alpha, theta, q]` (rad, rad, rad/s), or with a lagged
 /// actuator optionally `[alpha, theta, q, elevator]`; checked against the spec.
 pub fn plant_state(spec: &EnvSpec, values: &[f64]) -> PyResult<PlantState> {
-    let lag = spec.elevator().has_lag();
-    let ok_len = values.len() == 3 || (lag && values.len() == 4);
-    if !ok_len {
-        let expected = if lag {
-            "3 values [alpha, theta, q] or 4 [alpha, theta, q, elevator]"
-        } else {
-            "3 values [alpha, theta, q]"
-        };
-        return Err(PyValueError::new_err(format!(
-            "state {values:?} has {} values: expected {expected} (rad, rad, rad/s)",
-            values.len()
-        )));
-    }
-    if let Some(bad) = values.iter().find(|v| !v.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "state {values:?}: {bad} is not a finite number"
-        )));
-    }
-    let mut state = PlantState::new(values[0], values[1], values[2], 0.0);
-    if values.len() == 4 {
-        let limit = spec.elevator_limit_deg.to_radians();
-        if values[3].abs() > limit {
-            return Err(PyValueError::new_err(format!(
-                "state {values:?}: elevator {} rad is past the limit {limit} rad ({} deg)",
-                values[3], spec.elevator_limit_deg
-            )));
-        }
-        state[3] = values[3];
-    }
-    if spec.divergence.diverged(&state) {
-        let d = &spec.divergence;
-        return Err(PyValueError::new_err(format!(
-            "state {values:?} is past the divergence bound of {} (|alpha| <= {} deg, |theta| <= {} deg, |q| <= {} deg/s)",
-            spec.id, d.alpha_deg, d.theta_deg, d.pitch_rate_deg_s
-        )));
-    }
-    Ok(state)
+    f8_plant::env::initial_state(spec, values).map_err(state_error)
 }

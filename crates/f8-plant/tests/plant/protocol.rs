@@ -1,8 +1,7 @@
 //! The stall-recovery protocol's metrics and the recovery envelope.
 
-use std::sync::atomic::{AtomicU64, Ordering};
-
-use f8_plant::envelope::{envelope, EnvelopeOptions};
+use f8_plant::env::{BatchPolicy, PolicyInput};
+use f8_plant::envelope::{envelope, envelope_of, Envelope, EnvelopeOptions};
 use f8_plant::protocol::{alpha_state, simulate};
 use f8_plant::{
     classical, run, run_from_alpha, Controller, EnvSpec, GarrardJordan, Linear, PlantState,
@@ -202,12 +201,12 @@ fn envelopes_match_the_paper() {
 }
 
 /// Recovers (flying the 3rd-order law) from alpha0 in `recoverable` and, elsewhere,
-/// holds the elevator at 3 deg, which never settles. It learns alpha0 from the
-/// trimmed state it is first shown (theta = q = elevator = 0 exactly).
+/// holds the elevator at 3 deg, which never settles. It learns each flight's alpha0
+/// from the state it is shown at the flight's first step.
 struct Holed {
     recoverable: fn(f64) -> bool,
     law: GarrardJordan,
-    alpha0: AtomicU64,
+    alpha0_deg: Vec<f64>,
 }
 
 impl Holed {
@@ -215,26 +214,31 @@ impl Holed {
         Holed {
             recoverable,
             law: GarrardJordan::third_order(),
-            alpha0: AtomicU64::new(0),
+            alpha0_deg: Vec::new(),
         }
     }
 }
 
-impl Controller for Holed {
-    fn name(&self) -> &str {
-        "holed"
-    }
-    fn command(&self, s: &PlantState) -> f64 {
-        if s[1] == 0.0 && s[2] == 0.0 && s[3] == 0.0 {
-            self.alpha0
-                .store(s[0].to_degrees().to_bits(), Ordering::Relaxed);
+impl BatchPolicy for Holed {
+    type Error = std::convert::Infallible;
+    fn commands(&mut self, input: &PolicyInput<'_>, out: &mut [f64]) -> Result<(), Self::Error> {
+        self.alpha0_deg.resize(input.states.len(), 0.0);
+        for (i, s) in input.states.iter().enumerate() {
+            if input.episode_start[i] {
+                self.alpha0_deg[i] = s[0].to_degrees();
+            }
+            out[i] = if (self.recoverable)(self.alpha0_deg[i]) {
+                self.law.command(s)
+            } else {
+                3f64.to_radians()
+            };
         }
-        if (self.recoverable)(f64::from_bits(self.alpha0.load(Ordering::Relaxed))) {
-            self.law.command(s)
-        } else {
-            3f64.to_radians()
-        }
+        Ok(())
     }
+}
+
+fn holed_envelope(spec: &EnvSpec, c: &mut Holed, opts: &EnvelopeOptions) -> Envelope {
+    envelope_of(spec, c, opts).expect("valid starts")
 }
 
 #[test]
@@ -246,7 +250,8 @@ fn the_envelope_stops_at_a_hole_and_reports_islands_above_it() {
     };
     // Recoverable: [0, 12.013) and [14, 20) and [22.5, 23]; above 26 nothing is flown.
     let c = Holed::new(|a| a < 12.013 || (14.0..20.0).contains(&a) || (22.5..=23.0).contains(&a));
-    let e = envelope(&spec, &c, &opts);
+    let mut c = c;
+    let e = holed_envelope(&spec, &mut c, &opts);
     assert_eq!(e.alpha0_deg, 12.01, "{e:?}");
     let fail = e.first_failure_deg.unwrap();
     assert!(
@@ -272,11 +277,11 @@ fn the_envelope_reports_a_hole_at_trim_and_a_clean_sweep() {
         max_alpha0_deg: 10.0,
         ..EnvelopeOptions::default()
     };
-    let none = Holed::new(|_| false);
-    let e = envelope(&spec, &none, &opts);
+    let mut none = Holed::new(|_| false);
+    let e = holed_envelope(&spec, &mut none, &opts);
     assert_eq!((e.alpha0_deg, e.first_failure_deg), (0.0, Some(0.0)));
-    let all = Holed::new(|_| true);
-    let e = envelope(&spec, &all, &opts);
+    let mut all = Holed::new(|_| true);
+    let e = holed_envelope(&spec, &mut all, &opts);
     assert_eq!((e.alpha0_deg, e.first_failure_deg), (10.0, None));
     assert!(e.islands_deg.is_empty());
 }

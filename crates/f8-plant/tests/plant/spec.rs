@@ -399,6 +399,7 @@ fn valid_specs() -> impl Strategy<Value = EnvSpec> {
                 model,
                 dt_s,
                 substeps,
+                action_repeat: 1,
                 horizon_s,
                 elevator_limit_deg: limit,
                 divergence_penalty: penalty,

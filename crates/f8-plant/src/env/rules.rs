@@ -1,0 +1,115 @@
+//! The env's rules, resolved once from a spec: what an action commands, what the tail
+//! takes, when the aircraft has departed, what a step pays, what the agent sees.
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::tally::TallyRules;
+use crate::plant::{Plant, PlantState};
+use crate::spec::EnvSpec;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rules {
+    pub spec: EnvSpec,
+    pub plant: Plant,
+    pub limit_rad: f64,
+    pub lag: bool,
+    /// 3 (`[alpha, theta, q]`), or 4 with the lag (the elevator position appended).
+    pub obs_dim: usize,
+    /// The observation Box's bound per component (float32, as the Box has it).
+    pub obs_high: [f32; 4],
+    pub penalty: f64,
+    /// |alpha|, |theta| (rad) and |q| (rad/s) past which the aircraft has departed.
+    pub bounds_rad: [f64; 3],
+    pub tally: TallyRules,
+    /// Control intervals of `dt_s` per env step.
+    pub action_repeat: usize,
+    /// Control intervals in the horizon.
+    pub horizon_intervals: usize,
+}
+
+impl Rules {
+    pub fn new(spec: &EnvSpec) -> Rules {
+        let plant = spec.plant();
+        let b = spec.divergence.bounds_rad();
+        let limit_rad = spec.elevator_limit_deg.to_radians();
+        Rules {
+            spec: spec.clone(),
+            plant,
+            limit_rad,
+            lag: plant.elevator.has_lag(),
+            obs_dim: plant.state_dim(),
+            obs_high: [b[0] as f32, b[1] as f32, b[2] as f32, limit_rad as f32],
+            penalty: spec.divergence_penalty,
+            bounds_rad: [b[0], b[1], b[2]],
+            tally: TallyRules::new(spec),
+            action_repeat: spec.action_repeat as usize,
+            horizon_intervals: spec.max_episode_steps(),
+        }
+    }
+
+    /// Env steps in the horizon: the last one may hold its command over fewer
+    /// intervals, so that the episode ends at the horizon in plant time.
+    pub fn horizon_steps(&self) -> usize {
+        self.horizon_intervals.div_ceil(self.action_repeat)
+    }
+
+    /// The elevator command (rad) of an action (a fraction of the limit, finite).
+    #[inline(always)]
+    pub fn command(&self, action: f64) -> f64 {
+        action.clamp(-1.0, 1.0) * self.limit_rad
+    }
+
+    /// The deflection the tail had over an interval flown with `command_rad` that
+    /// ended with the elevator component `end_elevator_rad`.
+    #[inline(always)]
+    pub fn applied(&self, command_rad: f64, end_elevator_rad: f64) -> f64 {
+        if self.lag {
+            end_elevator_rad
+        } else {
+            self.plant.elevator.saturate(command_rad)
+        }
+    }
+
+    /// Past a divergence bound, or not a number (branch-free).
+    #[inline(always)]
+    pub fn diverged(&self, state: &[f64; 4]) -> bool {
+        let b = &self.bounds_rad;
+        !((state[0].abs() <= b[0]) & (state[1].abs() <= b[1]) & (state[2].abs() <= b[2]))
+    }
+
+    /// What one interval pays: minus its cost, minus the penalty when it departs. An
+    /// interval that blows up still pays the penalty with a finite reward.
+    #[inline(always)]
+    pub fn reward(&self, cost: f64, diverged: bool) -> f64 {
+        let cost = if cost.is_finite() { cost } else { 0.0 };
+        -cost - if diverged { self.penalty } else { 0.0 }
+    }
+
+    /// The observation: the state as float32, clipped into the Box (a diverged state
+    /// lies outside it; a non-number becomes 0).
+    #[inline(always)]
+    pub fn observe(&self, state: &[f64; 4], obs: &mut [f32]) {
+        for (i, o) in obs.iter_mut().enumerate().take(self.obs_dim) {
+            let v = state[i] as f32;
+            let h = self.obs_high[i];
+            *o = if v.is_nan() { 0.0 } else { v.max(-h).min(h) };
+        }
+    }
+}
+
+/// A plant state as the flat array the kernels use.
+#[inline(always)]
+pub fn flat(s: &PlantState) -> [f64; 4] {
+    [s[0], s[1], s[2], s[3]]
+}
+
+/// How a vector env starts a sub-env's next episode after one ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Autoreset {
+    /// The step after the end resets it, ignoring its action (Gymnasium's default).
+    NextStep,
+    /// The ending step resets it and returns the new episode's first observation.
+    SameStep,
+    /// The caller resets it; stepping it before is an error.
+    Disabled,
+}

@@ -1,0 +1,260 @@
+//! `Env`: one F-8 stall-recovery episode at a time, with the rules of the Gymnasium
+//! env (reset, step, termination, truncation, reward, metrics). The protocol flies
+//! its controllers through it too.
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::error::EnvError;
+use crate::env::rules::{flat, Rules};
+use crate::plant::PlantState;
+use crate::protocol::{Metrics, Recorder};
+use crate::spec::EnvSpec;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+enum Phase {
+    Unstarted,
+    Running,
+    Ended,
+}
+
+/// What one env step gave.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transition {
+    /// The sum of the step's intervals' rewards (see `Rules::reward`).
+    pub reward: f64,
+    /// The aircraft departed (left the divergence bounds).
+    pub terminated: bool,
+    /// The horizon, or the step limit, came first.
+    pub truncated: bool,
+    /// The deflection the tail had over the step's last interval, rad.
+    pub elevator_rad: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "Snapshot", into = "Snapshot")]
+pub struct Env {
+    rules: Rules,
+    state: PlantState,
+    recorder: Recorder,
+    decisions: usize,
+    max_decisions: Option<usize>,
+    phase: Phase,
+    elevator_rad: f64,
+    episode_return: f64,
+}
+
+/// What an `Env` is, as data: the rules follow from the spec.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Snapshot {
+    spec: EnvSpec,
+    state: PlantState,
+    recorder: Recorder,
+    decisions: usize,
+    max_decisions: Option<usize>,
+    phase: Phase,
+    elevator_rad: f64,
+    episode_return: f64,
+}
+
+impl TryFrom<Snapshot> for Env {
+    type Error = String;
+    /// Checked as a spec file is, and the counters against the horizon, so that a
+    /// tampered snapshot is an error, not a broken env.
+    fn try_from(s: Snapshot) -> Result<Env, String> {
+        s.spec.validate().map_err(|e| e.to_string())?;
+        let rules = Rules::new(&s.spec);
+        if s.recorder.steps() > rules.horizon_intervals || s.max_decisions == Some(0) {
+            return Err(format!(
+                "{} intervals flown, max_steps {:?}: not an episode of {}",
+                s.recorder.steps(),
+                s.max_decisions,
+                s.spec.id
+            ));
+        }
+        Ok(Env {
+            rules,
+            state: s.state,
+            recorder: s.recorder,
+            decisions: s.decisions,
+            max_decisions: s.max_decisions,
+            phase: s.phase,
+            elevator_rad: s.elevator_rad,
+            episode_return: s.episode_return,
+        })
+    }
+}
+
+impl From<Env> for Snapshot {
+    fn from(e: Env) -> Snapshot {
+        Snapshot {
+            spec: e.rules.spec,
+            state: e.state,
+            recorder: e.recorder,
+            decisions: e.decisions,
+            max_decisions: e.max_decisions,
+            phase: e.phase,
+            elevator_rad: e.elevator_rad,
+            episode_return: e.episode_return,
+        }
+    }
+}
+
+impl Env {
+    pub fn new(spec: &EnvSpec) -> Env {
+        let rules = Rules::new(spec);
+        let state = PlantState::zeros();
+        Env {
+            recorder: Recorder::with_rules(rules.tally, &state),
+            rules,
+            state,
+            decisions: 0,
+            max_decisions: None,
+            phase: Phase::Unstarted,
+            elevator_rad: 0.0,
+            episode_return: 0.0,
+        }
+    }
+
+    pub fn rules(&self) -> &Rules {
+        &self.rules
+    }
+
+    pub fn spec(&self) -> &EnvSpec {
+        &self.rules.spec
+    }
+
+    /// Truncate after this many steps too (Gymnasium's `max_episode_steps`), from the
+    /// next reset on; `None`: at the horizon only.
+    pub fn set_max_steps(&mut self, max_steps: Option<usize>) -> Result<(), EnvError> {
+        if max_steps == Some(0) {
+            return Err(EnvError::ZeroEpisodeSteps(0));
+        }
+        self.max_decisions = max_steps;
+        Ok(())
+    }
+
+    pub fn max_steps(&self) -> Option<usize> {
+        self.max_decisions
+    }
+
+    /// Start an episode at `state` (checked by `env::initial_state`).
+    pub fn reset(&mut self, state: PlantState) {
+        self.state = state;
+        self.recorder = Recorder::with_rules(self.rules.tally, &state);
+        self.decisions = 0;
+        self.phase = Phase::Running;
+        self.elevator_rad = state[3];
+        self.episode_return = 0.0;
+    }
+
+    /// One step with `action`, the elevator command as a fraction of its limit
+    /// (clipped to [-1, 1]).
+    pub fn step(&mut self, action: f64) -> Result<Transition, EnvError> {
+        if !action.is_finite() {
+            return Err(EnvError::NonFiniteAction { value: action });
+        }
+        self.step_command(self.rules.command(action))
+    }
+
+    /// One step with the elevator commanded to `command_rad` (saturated by the
+    /// plant), held over `action_repeat` intervals or up to the horizon.
+    pub fn step_command(&mut self, command_rad: f64) -> Result<Transition, EnvError> {
+        match self.phase {
+            Phase::Unstarted => return Err(EnvError::NotReset),
+            Phase::Ended => return Err(EnvError::EpisodeEnded),
+            Phase::Running => {}
+        }
+        let r = &self.rules;
+        let repeat = r
+            .action_repeat
+            .min(r.horizon_intervals - self.recorder.steps());
+        let (mut reward, mut diverged) = (0.0, false);
+        for k in 0..repeat {
+            let out = r.plant.step(&self.state, command_rad);
+            let end = flat(&out.state);
+            self.elevator_rad = r.applied(command_rad, end[3]);
+            diverged = r.diverged(&end);
+            self.recorder
+                .record(self.state[0], self.elevator_rad, &out, diverged);
+            let pay = r.reward(out.cost, diverged);
+            reward = if k == 0 { pay } else { reward + pay };
+            self.state = out.state;
+            if diverged {
+                break;
+            }
+        }
+        self.decisions += 1;
+        self.episode_return += reward;
+        let truncated = !diverged
+            && (self.recorder.steps() >= r.horizon_intervals
+                || self.max_decisions.is_some_and(|m| self.decisions >= m));
+        if diverged || truncated {
+            self.phase = Phase::Ended;
+        }
+        Ok(Transition {
+            reward,
+            terminated: diverged,
+            truncated,
+            elevator_rad: self.elevator_rad,
+        })
+    }
+
+    /// The plant state `[alpha, theta, q, elevator]` (with the ideal actuator the last
+    /// is the last applied command).
+    pub fn state(&self) -> &PlantState {
+        &self.state
+    }
+
+    pub fn observe(&self, obs: &mut [f32]) {
+        self.rules.observe(&flat(&self.state), obs);
+    }
+
+    pub fn started(&self) -> bool {
+        self.phase != Phase::Unstarted
+    }
+
+    pub fn ended(&self) -> bool {
+        self.phase == Phase::Ended
+    }
+
+    /// The protocol metrics of the episode so far.
+    pub fn metrics(&self) -> Result<Metrics, EnvError> {
+        if self.phase == Phase::Unstarted {
+            return Err(EnvError::NotReset);
+        }
+        Ok(self.recorder.finish())
+    }
+
+    /// The undiscounted return of the episode so far.
+    pub fn episode_return(&self) -> f64 {
+        self.episode_return
+    }
+
+    /// Env steps taken in this episode.
+    pub fn steps(&self) -> usize {
+        self.decisions
+    }
+
+    /// Steps in the horizon (a `max_steps` may end the episode sooner).
+    pub fn horizon_steps(&self) -> usize {
+        self.rules.horizon_steps()
+    }
+
+    pub fn elevator_rad(&self) -> f64 {
+        self.elevator_rad
+    }
+
+    pub fn altitude_m(&self) -> f64 {
+        self.recorder.altitude_m()
+    }
+
+    pub fn cost(&self) -> f64 {
+        self.recorder.cost()
+    }
+
+    /// Control intervals flown in this episode.
+    pub fn intervals(&self) -> usize {
+        self.recorder.steps()
+    }
+}

@@ -1,0 +1,243 @@
+//! The protocol's running sums over one episode, written once: the scalar
+//! `protocol::Recorder` and the vector env's structure-of-arrays tallies call the same
+//! `#[inline(always)]` arithmetic, so sub-env i and a single env agree bit for bit.
+
+use serde::{Deserialize, Serialize};
+
+use crate::protocol::{Metrics, STALL_ALPHA_DEG};
+use crate::spec::EnvSpec;
+
+/// The constants the tally compares against, from the spec.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TallyRules {
+    pub dt_s: f64,
+    pub stall_rad: f64,
+    /// At the limit from here on (to rounding).
+    pub at_limit_rad: f64,
+    pub band_rad: f64,
+    pub tolerance_rad: f64,
+    /// The elevator position counts in the band and tolerance (the lag actuator).
+    pub full_state: bool,
+}
+
+/// Running sums of one episode (the plant state they end in is kept by the caller).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Tally {
+    /// Control intervals flown.
+    pub steps: usize,
+    pub cost: f64,
+    pub altitude_m: f64,
+    pub min_altitude_m: f64,
+    pub peak_alpha_rad: f64,
+    pub steps_above_stall: usize,
+    pub steps_at_limit: usize,
+    pub peak_elevator_rad: f64,
+    /// k + 1 for the last sample k outside the band (0 = the initial state), 0 when
+    /// every sample so far was inside.
+    pub outside_until: usize,
+    pub diverged: bool,
+}
+
+/// Some component past `bound`, or not a number; the elevator counts with
+/// `full_state`. Branch-free: the vector env tallies thousands of sub-envs per step.
+#[inline(always)]
+pub(crate) fn outside(state: &[f64; 4], bound: f64, full_state: bool) -> bool {
+    let inside = (state[0].abs() <= bound)
+        & (state[1].abs() <= bound)
+        & (state[2].abs() <= bound)
+        & (!full_state | (state[3].abs() <= bound));
+    !inside
+}
+
+impl TallyRules {
+    pub fn new(spec: &EnvSpec) -> TallyRules {
+        TallyRules {
+            dt_s: spec.dt_s,
+            stall_rad: STALL_ALPHA_DEG.to_radians(),
+            at_limit_rad: spec.elevator_limit_deg.to_radians() * (1.0 - 1e-9),
+            band_rad: spec.recovery.band_deg.to_radians(),
+            tolerance_rad: spec.recovery.tolerance_deg.to_radians(),
+            full_state: spec.actuator != crate::elevator::Actuator::Ideal,
+        }
+    }
+
+    /// The tally of an episode that starts at `initial`.
+    #[inline(always)]
+    pub fn start(&self, initial: &[f64; 4]) -> Tally {
+        Tally {
+            steps: 0,
+            cost: 0.0,
+            altitude_m: 0.0,
+            min_altitude_m: 0.0,
+            peak_alpha_rad: initial[0],
+            steps_above_stall: 0,
+            steps_at_limit: 0,
+            peak_elevator_rad: 0.0,
+            // The initial sample is judged on the aircraft's state alone.
+            outside_until: outside(initial, self.band_rad, false) as usize,
+            diverged: false,
+        }
+    }
+
+    /// One control interval: the angle of attack it started from, the elevator the
+    /// tail took (the saturated command, or the lagged position at the interval's
+    /// end), the state it ended in, the cost and altitude change integrated over it.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub fn record(
+        &self,
+        t: &Tally,
+        start_alpha_rad: f64,
+        applied_elevator_rad: f64,
+        end: &[f64; 4],
+        cost: f64,
+        altitude_change_m: f64,
+        diverged: bool,
+    ) -> Tally {
+        let steps = t.steps + 1;
+        let altitude_m = t.altitude_m + altitude_change_m;
+        let e = applied_elevator_rad.abs();
+        let out = outside(end, self.band_rad, self.full_state);
+        Tally {
+            steps,
+            cost: t.cost + cost,
+            altitude_m,
+            min_altitude_m: t.min_altitude_m.min(altitude_m),
+            peak_alpha_rad: t.peak_alpha_rad.max(end[0]),
+            steps_above_stall: t.steps_above_stall + (start_alpha_rad > self.stall_rad) as usize,
+            steps_at_limit: t.steps_at_limit + (e >= self.at_limit_rad) as usize,
+            peak_elevator_rad: t.peak_elevator_rad.max(e),
+            outside_until: if out { steps + 1 } else { t.outside_until },
+            diverged: t.diverged | diverged,
+        }
+    }
+
+    /// The metrics of an episode with tally `t` that ended (so far) at `last`.
+    pub fn finish(&self, t: &Tally, last: &[f64; 4]) -> Metrics {
+        let recovered = !t.diverged && !outside(last, self.tolerance_rad, self.full_state);
+        let in_band = !t.diverged && !outside(last, self.band_rad, self.full_state);
+        let recovery_time_s = in_band.then_some(match t.outside_until {
+            0 => 0.0,
+            k => k as f64 * self.dt_s,
+        });
+        Metrics {
+            recovered,
+            diverged: t.diverged,
+            cost: t.cost,
+            recovery_time_s,
+            peak_alpha_deg: t.peak_alpha_rad.to_degrees(),
+            time_above_stall_s: t.steps_above_stall as f64 * self.dt_s,
+            altitude_loss_m: -t.min_altitude_m,
+            peak_elevator_deg: t.peak_elevator_rad.to_degrees(),
+            time_at_elevator_limit_s: t.steps_at_limit as f64 * self.dt_s,
+            steps: t.steps,
+            final_alpha_deg: last[0].to_degrees(),
+        }
+    }
+}
+
+/// The tallies of many episodes, one array per field, so that the vector env's
+/// pass over its sub-envs vectorises.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Tallies {
+    pub steps: Vec<usize>,
+    pub cost: Vec<f64>,
+    pub altitude_m: Vec<f64>,
+    pub min_altitude_m: Vec<f64>,
+    pub peak_alpha_rad: Vec<f64>,
+    pub steps_above_stall: Vec<usize>,
+    pub steps_at_limit: Vec<usize>,
+    pub peak_elevator_rad: Vec<f64>,
+    pub outside_until: Vec<usize>,
+    pub diverged: Vec<bool>,
+}
+
+impl Tallies {
+    pub fn new(n: usize, fill: &Tally) -> Tallies {
+        Tallies {
+            steps: vec![fill.steps; n],
+            cost: vec![fill.cost; n],
+            altitude_m: vec![fill.altitude_m; n],
+            min_altitude_m: vec![fill.min_altitude_m; n],
+            peak_alpha_rad: vec![fill.peak_alpha_rad; n],
+            steps_above_stall: vec![fill.steps_above_stall; n],
+            steps_at_limit: vec![fill.steps_at_limit; n],
+            peak_elevator_rad: vec![fill.peak_elevator_rad; n],
+            outside_until: vec![fill.outside_until; n],
+            diverged: vec![fill.diverged; n],
+        }
+    }
+
+    #[inline(always)]
+    pub fn get(&self, i: usize) -> Tally {
+        Tally {
+            steps: self.steps[i],
+            cost: self.cost[i],
+            altitude_m: self.altitude_m[i],
+            min_altitude_m: self.min_altitude_m[i],
+            peak_alpha_rad: self.peak_alpha_rad[i],
+            steps_above_stall: self.steps_above_stall[i],
+            steps_at_limit: self.steps_at_limit[i],
+            peak_elevator_rad: self.peak_elevator_rad[i],
+            outside_until: self.outside_until[i],
+            diverged: self.diverged[i],
+        }
+    }
+
+    #[inline(always)]
+    pub fn set(&mut self, i: usize, t: &Tally) {
+        self.steps[i] = t.steps;
+        self.cost[i] = t.cost;
+        self.altitude_m[i] = t.altitude_m;
+        self.min_altitude_m[i] = t.min_altitude_m;
+        self.peak_alpha_rad[i] = t.peak_alpha_rad;
+        self.steps_above_stall[i] = t.steps_above_stall;
+        self.steps_at_limit[i] = t.steps_at_limit;
+        self.peak_elevator_rad[i] = t.peak_elevator_rad;
+        self.outside_until[i] = t.outside_until;
+        self.diverged[i] = t.diverged;
+    }
+
+    /// `a` where `keep`, else `b`, field by field (a select the compiler vectorises).
+    #[inline(always)]
+    pub fn set_if(&mut self, i: usize, keep: bool, t: &Tally) {
+        let old = self.get(i);
+        let pick = Tally {
+            steps: if keep { t.steps } else { old.steps },
+            cost: if keep { t.cost } else { old.cost },
+            altitude_m: if keep { t.altitude_m } else { old.altitude_m },
+            min_altitude_m: if keep {
+                t.min_altitude_m
+            } else {
+                old.min_altitude_m
+            },
+            peak_alpha_rad: if keep {
+                t.peak_alpha_rad
+            } else {
+                old.peak_alpha_rad
+            },
+            steps_above_stall: if keep {
+                t.steps_above_stall
+            } else {
+                old.steps_above_stall
+            },
+            steps_at_limit: if keep {
+                t.steps_at_limit
+            } else {
+                old.steps_at_limit
+            },
+            peak_elevator_rad: if keep {
+                t.peak_elevator_rad
+            } else {
+                old.peak_elevator_rad
+            },
+            outside_until: if keep {
+                t.outside_until
+            } else {
+                old.outside_until
+            },
+            diverged: if keep { t.diverged } else { old.diverged },
+        };
+        self.set(i, &pick);
+    }
+}

@@ -1,0 +1,632 @@
+//! `VectorEnv`: N independent episodes of `Env`'s rules stepped together.
+//!
+//! The plants step as `batch::Batch`es (bit for bit `Plant::step` per plant) and the
+//! rest of each step runs as passes over structure-of-arrays (`env::tally`, the same
+//! arithmetic as the single env's recorder), so sub-env i is bit for bit an `Env`
+//! given the same initial states and actions. Large vectors split into one chunk per
+//! core, stepped on a persistent pool (`env::pool`).
+//!
+//! Initial states come from per-sub-env queues that the caller fills (the Python
+//! package draws them from each sub-env's `np_random`, as the single env does).
+
+use std::collections::VecDeque;
+
+use ndarray::{Array1, Array2};
+
+use crate::batch::{Batch, BatchOutputs};
+use crate::env::error::{EnvError, MAX_ENVS};
+use crate::env::pool;
+use crate::env::rules::{flat, Autoreset, Rules};
+use crate::env::tally::Tallies;
+use crate::isa::avx2_dispatched;
+use crate::plant::PlantState;
+use crate::protocol::Metrics;
+use crate::spec::EnvSpec;
+
+/// Sub-envs per thread below which one thread does the whole step: splitting costs a
+/// hand-over to the pool (a few microseconds), worth it from about a thousand.
+const MIN_CHUNK: usize = 1024;
+
+/// An episode that ended in a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ending {
+    pub index: usize,
+    pub metrics: Metrics,
+    pub episode_return: f64,
+    /// Env steps the episode took.
+    pub steps: usize,
+    /// The episode's last observation (the first `obs_dim` values).
+    pub final_observation: [f32; 4],
+}
+
+/// Everything one step gives, as owned arrays (handed to numpy without a copy).
+#[derive(Debug, Clone)]
+pub struct StepBatch {
+    pub observations: Array2<f32>,
+    pub rewards: Array1<f64>,
+    pub terminated: Array1<bool>,
+    pub truncated: Array1<bool>,
+    /// The deflection the tail had over the step's last interval (0 where it did not
+    /// step).
+    pub elevator_deg: Array1<f64>,
+    /// Altitude change since the episode's start (0 where it did not step).
+    pub altitude_m: Array1<f64>,
+    /// The sub-envs that flew this step (false: they reset, or wait for a reset).
+    pub stepped: Array1<bool>,
+    /// In sub-env order.
+    pub endings: Vec<Ending>,
+    /// Sub-envs whose queue of initial states this step emptied.
+    pub hungry: Vec<usize>,
+}
+
+/// A contiguous run of sub-envs, stepped by one thread.
+#[derive(Debug, Clone, PartialEq)]
+struct Chunk {
+    batch: Batch,
+    commands: Vec<f64>,
+    start_alpha: Vec<f64>,
+    quad: BatchOutputs,
+    tallies: Tallies,
+    decisions: Vec<usize>,
+    returns: Vec<f64>,
+    /// Flies this step (false: it resets now, or waits for a reset).
+    live: Vec<bool>,
+    /// Still flying within this step's intervals.
+    flying: Vec<bool>,
+    /// Departed in this step.
+    departed: Vec<bool>,
+    /// The episode ended: it resets at the next step (NEXT_STEP) or waits (DISABLED).
+    ended: Vec<bool>,
+    /// Never reset yet.
+    fresh: Vec<bool>,
+    queues: Vec<VecDeque<PlantState>>,
+    empty_queues: usize,
+}
+
+/// One chunk's share of a step's outputs.
+struct Out<'a> {
+    obs: &'a mut [f32],
+    reward: &'a mut [f64],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    elevator_deg: &'a mut [f64],
+    altitude_m: &'a mut [f64],
+    stepped: &'a mut [bool],
+}
+
+impl<'a> Out<'a> {
+    fn split_at(self, m: usize, obs_dim: usize) -> (Out<'a>, Out<'a>) {
+        let (obs, obs_rest) = self.obs.split_at_mut(m * obs_dim);
+        let (reward, reward_rest) = self.reward.split_at_mut(m);
+        let (terminated, terminated_rest) = self.terminated.split_at_mut(m);
+        let (truncated, truncated_rest) = self.truncated.split_at_mut(m);
+        let (elevator_deg, elevator_rest) = self.elevator_deg.split_at_mut(m);
+        let (altitude_m, altitude_rest) = self.altitude_m.split_at_mut(m);
+        let (stepped, stepped_rest) = self.stepped.split_at_mut(m);
+        let head = Out {
+            obs,
+            reward,
+            terminated,
+            truncated,
+            elevator_deg,
+            altitude_m,
+            stepped,
+        };
+        let tail = Out {
+            obs: obs_rest,
+            reward: reward_rest,
+            terminated: terminated_rest,
+            truncated: truncated_rest,
+            elevator_deg: elevator_rest,
+            altitude_m: altitude_rest,
+            stepped: stepped_rest,
+        };
+        (head, tail)
+    }
+}
+
+/// What a chunk's step ended, indices in the whole vector.
+#[derive(Default)]
+struct ChunkEnds {
+    endings: Vec<Ending>,
+    hungry: Vec<usize>,
+}
+
+impl Chunk {
+    fn new(rules: &Rules, m: usize) -> Chunk {
+        let zero = PlantState::zeros();
+        Chunk {
+            batch: Batch::new(rules.plant, m),
+            commands: vec![0.0; m],
+            start_alpha: vec![0.0; m],
+            quad: BatchOutputs {
+                cost: vec![0.0; m],
+                altitude_change_m: vec![0.0; m],
+            },
+            tallies: Tallies::new(m, &rules.tally.start(&flat(&zero))),
+            decisions: vec![0; m],
+            returns: vec![0.0; m],
+            live: vec![false; m],
+            flying: vec![false; m],
+            departed: vec![false; m],
+            ended: vec![true; m],
+            fresh: vec![true; m],
+            queues: vec![VecDeque::new(); m],
+            empty_queues: m,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.decisions.len()
+    }
+
+    fn reset_to(&mut self, rules: &Rules, j: usize, state: &PlantState) {
+        self.batch.set(j, state);
+        self.tallies.set(j, &rules.tally.start(&flat(state)));
+        self.decisions[j] = 0;
+        self.returns[j] = 0.0;
+        self.ended[j] = false;
+        self.fresh[j] = false;
+    }
+
+    /// Reset sub-env `j` to the next state of its queue (the caller checked it is
+    /// not empty); true when that emptied the queue.
+    fn reset_from_queue(&mut self, rules: &Rules, j: usize) -> bool {
+        let state = self.queues[j]
+            .pop_front()
+            .expect("the step checked the queues");
+        self.reset_to(rules, j, &state);
+        let emptied = self.queues[j].is_empty();
+        self.empty_queues += emptied as usize;
+        emptied
+    }
+
+    fn push(&mut self, j: usize, states: &[PlantState]) {
+        if states.is_empty() {
+            return;
+        }
+        self.empty_queues -= self.queues[j].is_empty() as usize;
+        self.queues[j].extend(states.iter().copied());
+    }
+
+    fn clear_queue(&mut self, j: usize) {
+        self.empty_queues += !self.queues[j].is_empty() as usize;
+        self.queues[j].clear();
+    }
+
+    avx2_dispatched! {
+        /// Tallies one control interval of every sub-env still flying; returns how many
+        /// stopped flying in it.
+        pub fn tally_interval(&mut self, rules: &Rules, first: bool, reward: &mut [f64]) -> usize
+            = tally_interval_kernel, tally_interval_avx2;
+    }
+
+    /// Branch-free over the sub-envs, so that it vectorises like the plant kernel.
+    #[inline(always)]
+    fn tally_interval_kernel(&mut self, rules: &Rules, first: bool, reward: &mut [f64]) -> usize {
+        let m = self.len();
+        let b = &self.batch;
+        let (alpha, theta, q, elev) = (
+            &b.alpha[..m],
+            &b.theta[..m],
+            &b.pitch_rate[..m],
+            &b.elevator[..m],
+        );
+        let (cost, dh) = (&self.quad.cost[..m], &self.quad.altitude_change_m[..m]);
+        let (commands, start_alpha) = (&self.commands[..m], &self.start_alpha[..m]);
+        let (flying, departed) = (&mut self.flying[..m], &mut self.departed[..m]);
+        let reward = &mut reward[..m];
+        let mut stopped = 0usize;
+        for j in 0..m {
+            let f = flying[j];
+            let s = [alpha[j], theta[j], q[j], elev[j]];
+            let applied = rules.applied(commands[j], s[3]);
+            let diverged = rules.diverged(&s);
+            let t = self.tallies.get(j);
+            let next =
+                rules
+                    .tally
+                    .record(&t, start_alpha[j], applied, &s, cost[j], dh[j], diverged);
+            self.tallies.set_if(j, f, &next);
+            let pay = rules.reward(cost[j], diverged);
+            let sum = if first { pay } else { reward[j] + pay };
+            reward[j] = if f { sum } else { reward[j] };
+            departed[j] |= f & diverged;
+            let stop = f & (diverged | (next.steps >= rules.horizon_intervals));
+            flying[j] = f & !stop;
+            stopped += stop as usize;
+        }
+        stopped
+    }
+
+    /// One env step of every sub-env of the chunk; `offset` is the index of its first.
+    fn run(
+        &mut self,
+        rules: &Rules,
+        commands: &[f64],
+        max_decisions: usize,
+        autoreset: Autoreset,
+        offset: usize,
+        out: Out<'_>,
+    ) -> ChunkEnds {
+        let m = self.len();
+        let d = rules.obs_dim;
+        self.commands.copy_from_slice(commands);
+        // Who flies: the kernel steps every plant, so those that do not (resetting,
+        // waiting, or stopped within the step) get their state back afterwards.
+        let mut held: Vec<(usize, PlantState)> = Vec::new();
+        for j in 0..m {
+            let live = !self.ended[j];
+            self.live[j] = live;
+            self.flying[j] = live;
+            self.departed[j] = false;
+            out.reward[j] = 0.0;
+            if !live {
+                held.push((j, self.batch.get(j)));
+            }
+        }
+        for r in 0..rules.action_repeat {
+            self.start_alpha.copy_from_slice(&self.batch.alpha);
+            self.batch
+                .step_with_quadratures(&self.commands, &mut self.quad);
+            let stopped = self.tally_interval(rules, r == 0, out.reward);
+            if r + 1 == rules.action_repeat {
+                break;
+            }
+            if stopped > 0 {
+                for j in 0..m {
+                    let stopped_now = self.live[j] & !self.flying[j];
+                    if stopped_now && !held.iter().any(|&(h, _)| h == j) {
+                        held.push((j, self.batch.get(j)));
+                    }
+                }
+            }
+            if !self.flying.iter().any(|&f| f) {
+                break;
+            }
+        }
+        for (j, state) in &held {
+            self.batch.set(*j, state);
+        }
+        let mut ends = 0usize;
+        for j in 0..m {
+            let stepped = self.live[j];
+            self.decisions[j] += stepped as usize;
+            let s = flat(&self.batch.get(j));
+            self.returns[j] = if stepped {
+                self.returns[j] + out.reward[j]
+            } else {
+                self.returns[j]
+            };
+            let departed = self.departed[j];
+            let at_end = (self.tallies.steps[j] >= rules.horizon_intervals)
+                | (self.decisions[j] >= max_decisions);
+            let truncated = stepped & !departed & at_end;
+            out.terminated[j] = departed;
+            out.truncated[j] = truncated;
+            out.stepped[j] = stepped;
+            rules.observe(&s, &mut out.obs[j * d..(j + 1) * d]);
+            out.elevator_deg[j] = if stepped {
+                rules.applied(self.commands[j], s[3]).to_degrees()
+            } else {
+                0.0
+            };
+            out.altitude_m[j] = if stepped {
+                self.tallies.altitude_m[j]
+            } else {
+                0.0
+            };
+            ends += (departed | truncated) as usize;
+        }
+        let mut result = ChunkEnds::default();
+        if ends > 0 {
+            for j in 0..m {
+                if !(out.terminated[j] | out.truncated[j]) {
+                    continue;
+                }
+                let s = flat(&self.batch.get(j));
+                let mut final_observation = [0f32; 4];
+                final_observation[..d].copy_from_slice(&out.obs[j * d..(j + 1) * d]);
+                result.endings.push(Ending {
+                    index: offset + j,
+                    metrics: rules.tally.finish(&self.tallies.get(j), &s),
+                    episode_return: self.returns[j],
+                    steps: self.decisions[j],
+                    final_observation,
+                });
+                if autoreset == Autoreset::SameStep {
+                    if self.reset_from_queue(rules, j) {
+                        result.hungry.push(offset + j);
+                    }
+                    rules.observe(&flat(&self.batch.get(j)), &mut out.obs[j * d..(j + 1) * d]);
+                } else {
+                    self.ended[j] = true;
+                }
+            }
+        }
+        if autoreset == Autoreset::NextStep {
+            for &(j, _) in &held {
+                if self.live[j] {
+                    continue;
+                }
+                if self.reset_from_queue(rules, j) {
+                    result.hungry.push(offset + j);
+                }
+                rules.observe(&flat(&self.batch.get(j)), &mut out.obs[j * d..(j + 1) * d]);
+            }
+        }
+        result.hungry.sort_unstable();
+        result
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct VectorEnv {
+    rules: Rules,
+    n: usize,
+    chunk_len: usize,
+    max_decisions: Option<usize>,
+    autoreset: Autoreset,
+    chunks: Vec<Chunk>,
+    commands: Vec<f64>,
+}
+
+impl VectorEnv {
+    /// `num_envs` sub-envs of `spec`, truncated after `max_steps` steps too (or at the
+    /// horizon only).
+    pub fn new(
+        spec: &EnvSpec,
+        num_envs: usize,
+        max_steps: Option<usize>,
+        autoreset: Autoreset,
+    ) -> Result<VectorEnv, EnvError> {
+        if num_envs == 0 {
+            return Err(EnvError::NoEnvs(num_envs));
+        }
+        if num_envs > MAX_ENVS {
+            return Err(EnvError::TooManyEnvs(num_envs));
+        }
+        if max_steps == Some(0) {
+            return Err(EnvError::ZeroEpisodeSteps(0));
+        }
+        let rules = Rules::new(spec);
+        let threads = pool::threads();
+        let n_chunks = (num_envs / MIN_CHUNK).clamp(1, threads);
+        let chunk_len = num_envs.div_ceil(n_chunks);
+        let chunks = (0..num_envs)
+            .step_by(chunk_len)
+            .map(|first| Chunk::new(&rules, chunk_len.min(num_envs - first)))
+            .collect();
+        Ok(VectorEnv {
+            rules,
+            n: num_envs,
+            chunk_len,
+            max_decisions: max_steps,
+            autoreset,
+            chunks,
+            commands: vec![0.0; num_envs],
+        })
+    }
+
+    pub fn rules(&self) -> &Rules {
+        &self.rules
+    }
+
+    pub fn num_envs(&self) -> usize {
+        self.n
+    }
+
+    pub fn autoreset(&self) -> Autoreset {
+        self.autoreset
+    }
+
+    pub fn max_steps(&self) -> Option<usize> {
+        self.max_decisions
+    }
+
+    fn locate(&self, i: usize) -> Result<(usize, usize), EnvError> {
+        if i >= self.n {
+            return Err(EnvError::NoSuchEnv {
+                index: i,
+                num_envs: self.n,
+            });
+        }
+        Ok((i / self.chunk_len, i % self.chunk_len))
+    }
+
+    /// Append initial states to sub-env `i`'s queue.
+    pub fn push_initial_states(&mut self, i: usize, states: &[PlantState]) -> Result<(), EnvError> {
+        let (k, j) = self.locate(i)?;
+        self.chunks[k].push(j, states);
+        Ok(())
+    }
+
+    /// Forget sub-env `i`'s queued initial states (it was seeded anew).
+    pub fn clear_queue(&mut self, i: usize) -> Result<(), EnvError> {
+        let (k, j) = self.locate(i)?;
+        self.chunks[k].clear_queue(j);
+        Ok(())
+    }
+
+    pub fn queue_len(&self, i: usize) -> Result<usize, EnvError> {
+        let (k, j) = self.locate(i)?;
+        Ok(self.chunks[k].queues[j].len())
+    }
+
+    /// Reset sub-env `i` now: to `state`, or to the next of its queue when `None`.
+    pub fn reset_env(&mut self, i: usize, state: Option<PlantState>) -> Result<(), EnvError> {
+        let (k, j) = self.locate(i)?;
+        let chunk = &mut self.chunks[k];
+        match state {
+            Some(s) => chunk.reset_to(&self.rules, j, &s),
+            None => {
+                if chunk.queues[j].is_empty() {
+                    return Err(EnvError::NoInitialState { index: i });
+                }
+                chunk.reset_from_queue(&self.rules, j);
+            }
+        }
+        Ok(())
+    }
+
+    pub fn state(&self, i: usize) -> Result<PlantState, EnvError> {
+        let (k, j) = self.locate(i)?;
+        Ok(self.chunks[k].batch.get(j))
+    }
+
+    /// The protocol metrics of sub-env `i`'s episode so far.
+    pub fn metrics(&self, i: usize) -> Result<Metrics, EnvError> {
+        let (k, j) = self.locate(i)?;
+        let chunk = &self.chunks[k];
+        if chunk.fresh[j] {
+            return Err(EnvError::NotReset);
+        }
+        Ok(self
+            .rules
+            .tally
+            .finish(&chunk.tallies.get(j), &flat(&chunk.batch.get(j))))
+    }
+
+    fn states_iter(&self) -> impl Iterator<Item = PlantState> + '_ {
+        self.chunks
+            .iter()
+            .flat_map(|c| (0..c.len()).map(move |j| c.batch.get(j)))
+    }
+
+    /// The observations of every sub-env, `(N, obs_dim)`.
+    pub fn observations(&self) -> Array2<f32> {
+        let d = self.rules.obs_dim;
+        let mut obs = Array2::<f32>::zeros((self.n, d));
+        let flat_obs = obs.as_slice_mut().expect("a new array is contiguous");
+        for (i, s) in self.states_iter().enumerate() {
+            self.rules
+                .observe(&flat(&s), &mut flat_obs[i * d..(i + 1) * d]);
+        }
+        obs
+    }
+
+    /// The plant states, `(N, 4)`.
+    pub fn states(&self) -> Array2<f64> {
+        let mut states = Array2::<f64>::zeros((self.n, 4));
+        for (mut row, s) in states.rows_mut().into_iter().zip(self.states_iter()) {
+            row.assign(&ndarray::ArrayView1::from(s.as_slice()));
+        }
+        states
+    }
+
+    /// The plant states into `out` (one per sub-env), without allocating.
+    pub fn states_into(&self, out: &mut Vec<PlantState>) {
+        out.clear();
+        out.extend(self.states_iter());
+    }
+
+    /// One step of every sub-env, the actions a fraction of the elevator limit each
+    /// (clipped to [-1, 1]).
+    pub fn step(&mut self, actions: &[f64]) -> Result<StepBatch, EnvError> {
+        self.check_count(actions.len())?;
+        if let Some((index, &value)) = actions.iter().enumerate().find(|(_, a)| !a.is_finite()) {
+            return Err(EnvError::NonFiniteSubEnvAction { index, value });
+        }
+        let mut commands = std::mem::take(&mut self.commands);
+        for (c, &a) in commands.iter_mut().zip(actions) {
+            *c = self.rules.command(a);
+        }
+        let result = self.step_commands_inner(&commands, false);
+        self.commands = commands;
+        result
+    }
+
+    /// One step with the elevator commanded to `commands_rad` (saturated by the
+    /// plant), as `step`.
+    pub fn step_commands(&mut self, commands_rad: &[f64]) -> Result<StepBatch, EnvError> {
+        self.check_count(commands_rad.len())?;
+        self.step_commands_inner(commands_rad, false)
+    }
+
+    fn check_count(&self, got: usize) -> Result<(), EnvError> {
+        if got != self.n {
+            return Err(EnvError::ActionCount {
+                got,
+                num_envs: self.n,
+            });
+        }
+        Ok(())
+    }
+
+    /// `frozen`: sub-envs whose episode ended wait without error, whatever the
+    /// autoreset mode (the batched protocol flights).
+    pub(crate) fn step_commands_inner(
+        &mut self,
+        commands_rad: &[f64],
+        frozen: bool,
+    ) -> Result<StepBatch, EnvError> {
+        for (k, chunk) in self.chunks.iter().enumerate() {
+            if let Some(j) = chunk.fresh.iter().position(|&f| f) {
+                return Err(EnvError::NoInitialState {
+                    index: k * self.chunk_len + j,
+                });
+            }
+            let needs_queue = matches!(self.autoreset, Autoreset::NextStep | Autoreset::SameStep);
+            if needs_queue && !frozen && chunk.empty_queues > 0 {
+                let j = chunk.queues.iter().position(|q| q.is_empty()).unwrap_or(0);
+                return Err(EnvError::NoInitialState {
+                    index: k * self.chunk_len + j,
+                });
+            }
+            if self.autoreset == Autoreset::Disabled && !frozen {
+                if let Some(j) = chunk.ended.iter().position(|&e| e) {
+                    return Err(EnvError::SubEnvEnded {
+                        index: k * self.chunk_len + j,
+                    });
+                }
+            }
+        }
+        let autoreset = if frozen {
+            Autoreset::Disabled
+        } else {
+            self.autoreset
+        };
+        let (n, d) = (self.n, self.rules.obs_dim);
+        let mut batch = StepBatch {
+            observations: Array2::zeros((n, d)),
+            rewards: Array1::zeros(n),
+            terminated: Array1::from_elem(n, false),
+            truncated: Array1::from_elem(n, false),
+            elevator_deg: Array1::zeros(n),
+            altitude_m: Array1::zeros(n),
+            stepped: Array1::from_elem(n, false),
+            endings: Vec::new(),
+            hungry: Vec::new(),
+        };
+        let out = Out {
+            obs: batch.observations.as_slice_mut().expect("contiguous"),
+            reward: batch.rewards.as_slice_mut().expect("contiguous"),
+            terminated: batch.terminated.as_slice_mut().expect("contiguous"),
+            truncated: batch.truncated.as_slice_mut().expect("contiguous"),
+            elevator_deg: batch.elevator_deg.as_slice_mut().expect("contiguous"),
+            altitude_m: batch.altitude_m.as_slice_mut().expect("contiguous"),
+            stepped: batch.stepped.as_slice_mut().expect("contiguous"),
+        };
+        let rules = &self.rules;
+        let max_decisions = self.max_decisions.unwrap_or(usize::MAX);
+        let chunk_len = self.chunk_len;
+        let mut jobs = Vec::with_capacity(self.chunks.len());
+        let mut rest = out;
+        for (k, chunk) in self.chunks.iter_mut().enumerate() {
+            let m = chunk.len();
+            let (part, tail) = rest.split_at(m, d);
+            rest = tail;
+            let offset = k * chunk_len;
+            jobs.push((chunk, &commands_rad[offset..offset + m], offset, part));
+        }
+        let run = |(chunk, c, offset, part): (&mut Chunk, &[f64], usize, Out<'_>)| {
+            chunk.run(rules, c, max_decisions, autoreset, offset, part)
+        };
+        let results = pool::run_all(jobs, run);
+        for r in results {
+            batch.endings.extend(r.endings);
+            batch.hungry.extend(r.hungry);
+        }
+        Ok(batch)
+    }
+}
