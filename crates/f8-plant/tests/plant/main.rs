@@ -4,6 +4,7 @@
 
 mod cli;
 mod dynamics;
+mod env;
 mod lqr;
 mod protocol;
 mod spec;
