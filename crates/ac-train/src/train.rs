@@ -120,7 +120,7 @@ impl Trainer {
     /// Fresh networks, pre-trained on the LQR solution so that the first policy is
     /// admissible.
     pub fn new(spec: &EnvSpec, config: &TrainConfig, seed: u64) -> Result<Trainer, String> {
-        spec.validate().map_err(|e| e.0)?;
+        spec.validate().map_err(|e| e.to_string())?;
         config.validate()?;
         let problem = Problem::new(spec, config);
         let n = problem.state_dim();

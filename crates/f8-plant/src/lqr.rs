@@ -4,14 +4,89 @@
 //! which needs no stabilising guess. Discrete: the structure-preserving doubling
 //! algorithm, quadratically convergent even for a slow (small dt) discretisation.
 
+use std::fmt;
+
 use nalgebra::DMatrix;
 
-use crate::spec::SpecError;
+/// Which of the two equations an error comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Riccati {
+    Continuous,
+    Discrete,
+}
 
-fn inverse(m: &DMatrix<f64>, what: &str) -> Result<DMatrix<f64>, SpecError> {
+impl fmt::Display for Riccati {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Riccati::Continuous => "continuous",
+            Riccati::Discrete => "discrete",
+        })
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum RiccatiError {
+    /// `A` n x n, `B` n x m, `Q` n x n, `R` m x m, with n, m >= 1.
+    #[error(
+        "Riccati solver: {matrix} is {}x{}, expected {}x{}",
+        .got.0, .got.1, .expected.0, .expected.1
+    )]
+    Dimensions {
+        matrix: &'static str,
+        got: (usize, usize),
+        expected: (usize, usize),
+    },
+    /// A matrix the solver inverts, named as in its equations.
+    #[error("Riccati solver: {matrix} is singular")]
+    Singular { matrix: &'static str },
+    #[error(
+        "{equation} Riccati solver: no convergence in {iterations} iterations \
+         (relative change {change:e})"
+    )]
+    NotConverged {
+        equation: Riccati,
+        iterations: usize,
+        change: f64,
+    },
+    #[error("{equation} Riccati solver: no stabilising solution (is (A, B) stabilisable?)")]
+    NoStabilisingSolution { equation: Riccati },
+}
+
+/// Past its iteration limit a solver has either stalled on rounding (a relative
+/// change near 1e-15: the solution is good) or not converged at all; this is the line
+/// between the two, far above rounding and far below any usable answer's error.
+const STALLED_CHANGE: f64 = 1e-8;
+
+fn inverse(m: &DMatrix<f64>, matrix: &'static str) -> Result<DMatrix<f64>, RiccatiError> {
     m.clone()
         .try_inverse()
-        .ok_or_else(|| SpecError(format!("Riccati solver: {what} is singular")))
+        .ok_or(RiccatiError::Singular { matrix })
+}
+
+fn check_dimensions(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> Result<(), RiccatiError> {
+    let n = a.nrows().max(1);
+    let m = b.ncols().max(1);
+    for (matrix, x, expected) in [
+        ("A", a, (n, n)),
+        ("B", b, (n, m)),
+        ("Q", q, (n, n)),
+        ("R", r, (m, m)),
+    ] {
+        if x.shape() != expected {
+            return Err(RiccatiError::Dimensions {
+                matrix,
+                got: x.shape(),
+                expected,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// `P` of `A^T P + P A - P B R^-1 B^T P + Q = 0`, the stabilising solution.
@@ -20,7 +95,8 @@ pub fn solve_care(
     b: &DMatrix<f64>,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
-) -> Result<DMatrix<f64>, SpecError> {
+) -> Result<DMatrix<f64>, RiccatiError> {
+    check_dimensions(a, b, q, r)?;
     let n = a.nrows();
     let g = b * inverse(r, "R")? * b.transpose();
     let mut z = DMatrix::zeros(2 * n, 2 * n);
@@ -28,17 +104,26 @@ pub fn solve_care(
     z.view_mut((0, n), (n, n)).copy_from(&(-&g));
     z.view_mut((n, 0), (n, n)).copy_from(&(-q));
     z.view_mut((n, n), (n, n)).copy_from(&(-a.transpose()));
-    for _ in 0..200 {
+    const ITERATIONS: usize = 200;
+    let mut change = f64::INFINITY;
+    for _ in 0..ITERATIONS {
         let zi = inverse(&z, "the Hamiltonian (an eigenvalue on the imaginary axis)")?;
         let det = z.determinant().abs();
         let c = det.powf(1.0 / (2.0 * n as f64));
         let c = if c.is_finite() && c > 0.0 { c } else { 1.0 };
         let next = (&z / c + zi * c) * 0.5;
-        let change = (&next - &z).norm() / z.norm();
+        change = (&next - &z).norm() / z.norm();
         z = next;
         if change < 1e-14 {
             break;
         }
+    }
+    if change > STALLED_CHANGE {
+        return Err(RiccatiError::NotConverged {
+            equation: Riccati::Continuous,
+            iterations: ITERATIONS,
+            change,
+        });
     }
     // [W12; W22 + I] P = -[W11 + I; W21]
     let eye = DMatrix::<f64>::identity(n, n);
@@ -55,12 +140,18 @@ pub fn solve_care(
     let p = lhs
         .svd(true, true)
         .solve(&rhs, 1e-14)
-        .map_err(|e| SpecError(format!("Riccati solver: {e}")))?;
+        .expect("U and V are computed and the tolerance is not negative");
     let p = (&p + p.transpose()) * 0.5;
-    if !p.iter().all(|v| v.is_finite()) {
-        return Err(SpecError(
-            "Riccati solver: no stabilising solution (is (A, B) stabilisable?)".into(),
-        ));
+    // With a mode the input cannot reach, [W12; W22 + I] is rank-deficient and the
+    // least-squares solve still returns a P, finite but not stabilising: the closed
+    // loop tells.
+    let closed_loop = a - &g * &p;
+    if !p.iter().all(|v| v.is_finite())
+        || !closed_loop.complex_eigenvalues().iter().all(|e| e.re < 0.0)
+    {
+        return Err(RiccatiError::NoStabilisingSolution {
+            equation: Riccati::Continuous,
+        });
     }
     Ok(p)
 }
@@ -71,7 +162,7 @@ pub fn lqr(
     b: &DMatrix<f64>,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
-) -> Result<(DMatrix<f64>, DMatrix<f64>), SpecError> {
+) -> Result<(DMatrix<f64>, DMatrix<f64>), RiccatiError> {
     let p = solve_care(a, b, q, r)?;
     let k = inverse(r, "R")? * b.transpose() * &p;
     Ok((k, p))
@@ -83,18 +174,21 @@ pub fn solve_dare(
     b: &DMatrix<f64>,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
-) -> Result<DMatrix<f64>, SpecError> {
+) -> Result<DMatrix<f64>, RiccatiError> {
+    check_dimensions(a, b, q, r)?;
     let n = a.nrows();
     let eye = DMatrix::<f64>::identity(n, n);
     let mut ak = a.clone();
     let mut gk = b * inverse(r, "R")? * b.transpose();
     let mut hk = q.clone();
-    for _ in 0..100 {
+    const ITERATIONS: usize = 100;
+    let mut change = f64::INFINITY;
+    for _ in 0..ITERATIONS {
         let w = inverse(&(&eye + &gk * &hk), "I + G H")?;
         let a_next = &ak * &w * &ak;
         let g_next = &gk + &ak * &w * &gk * ak.transpose();
         let h_next = &hk + ak.transpose() * &hk * &w * &ak;
-        let change = (&h_next - &hk).norm() / h_next.norm().max(1e-300);
+        change = (&h_next - &hk).norm() / h_next.norm().max(1e-300);
         ak = a_next;
         gk = g_next;
         hk = h_next;
@@ -102,11 +196,18 @@ pub fn solve_dare(
             break;
         }
     }
+    if change > STALLED_CHANGE {
+        return Err(RiccatiError::NotConverged {
+            equation: Riccati::Discrete,
+            iterations: ITERATIONS,
+            change,
+        });
+    }
     let p = (&hk + hk.transpose()) * 0.5;
     if !p.iter().all(|v| v.is_finite()) {
-        return Err(SpecError(
-            "discrete Riccati solver diverged (is (A, B) stabilisable?)".into(),
-        ));
+        return Err(RiccatiError::NoStabilisingSolution {
+            equation: Riccati::Discrete,
+        });
     }
     Ok(p)
 }
@@ -117,7 +218,7 @@ pub fn dlqr(
     b: &DMatrix<f64>,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
-) -> Result<(DMatrix<f64>, DMatrix<f64>), SpecError> {
+) -> Result<(DMatrix<f64>, DMatrix<f64>), RiccatiError> {
     let p = solve_dare(a, b, q, r)?;
     let s = r + b.transpose() * &p * b;
     let k = inverse(&s, "R + B^T P B")? * b.transpose() * &p * a;

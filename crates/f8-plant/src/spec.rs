@@ -2,8 +2,8 @@
 //! Gymnasium env and the trainer. Unknown keys are rejected and every bad value is
 //! named in the error.
 
-use std::fmt;
 use std::path::Path;
+use std::sync::Arc;
 
 use nalgebra::Vector3;
 use rand::Rng;
@@ -12,6 +12,9 @@ use serde::{Deserialize, Serialize};
 use crate::elevator::{Actuator, Elevator};
 use crate::model::Model;
 use crate::plant::{Plant, PlantState};
+
+mod error;
+pub use error::{cut, Interval, SpecError, QUOTE_MAX_CHARS};
 
 /// The specs shipped with the crate (and so inside the Python wheel).
 pub const BUILTIN_SPEC_SOURCES: [(&str, &str); 3] = [
@@ -25,17 +28,6 @@ pub const BUILTIN_SPEC_SOURCES: [(&str, &str); 3] = [
         include_str!("../../../envs/F8StallLag-v0.toml"),
     ),
 ];
-
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct SpecError(pub String);
-
-impl fmt::Display for SpecError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for SpecError {}
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -166,39 +158,52 @@ impl Default for EnvSpec {
     }
 }
 
-fn positive(key: &str, v: f64) -> Result<(), SpecError> {
-    if v.is_finite() && v > 0.0 {
+fn positive(key: &'static str, value: f64) -> Result<(), SpecError> {
+    if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err(SpecError(format!(
-            "{key} = {v}: must be a positive finite number"
-        )))
+        Err(SpecError::NotPositive { key, value })
     }
 }
 
-fn range(key: &str, r: [f64; 2]) -> Result<(), SpecError> {
+fn within(key: &'static str, value: f64, range: Interval) -> Result<(), SpecError> {
+    if range.contains(value) {
+        Ok(())
+    } else {
+        Err(SpecError::OutOfRange { key, value, range })
+    }
+}
+
+fn range(key: &'static str, r: [f64; 2]) -> Result<(), SpecError> {
     if r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] {
         Ok(())
     } else {
-        Err(SpecError(format!(
-            "{key} = [{}, {}]: must be [low, high] with finite low <= high",
-            r[0], r[1]
-        )))
+        Err(SpecError::BadRange {
+            key,
+            low: r[0],
+            high: r[1],
+        })
     }
 }
 
 impl EnvSpec {
     pub fn from_toml_str(text: &str) -> Result<EnvSpec, SpecError> {
-        let spec: EnvSpec =
-            toml::from_str(text).map_err(|e| SpecError(format!("malformed env spec: {e}")))?;
+        let spec: EnvSpec = toml::from_str(text).map_err(|e| SpecError::Malformed {
+            detail: e.to_string(),
+        })?;
         spec.validate()?;
         Ok(spec)
     }
 
     pub fn from_path(path: &Path) -> Result<EnvSpec, SpecError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| SpecError(format!("cannot read env spec {}: {e}", path.display())))?;
-        EnvSpec::from_toml_str(&text).map_err(|e| SpecError(format!("{}: {}", path.display(), e.0)))
+        let text = std::fs::read_to_string(path).map_err(|e| SpecError::Read {
+            path: path.to_owned(),
+            source: Arc::new(e),
+        })?;
+        EnvSpec::from_toml_str(&text).map_err(|e| SpecError::InFile {
+            path: path.to_owned(),
+            source: Box::new(e),
+        })
     }
 
     pub fn to_toml_string(&self) -> String {
@@ -209,9 +214,12 @@ impl EnvSpec {
         let (_, text) = BUILTIN_SPEC_SOURCES
             .iter()
             .find(|(name, _)| *name == id)
-            .ok_or_else(|| {
-                let ids: Vec<_> = BUILTIN_SPEC_SOURCES.iter().map(|(n, _)| *n).collect();
-                SpecError(format!("unknown env id {id:?}: built-in ids are {ids:?}"))
+            .ok_or_else(|| SpecError::UnknownId {
+                id: id.to_owned(),
+                known: BUILTIN_SPEC_SOURCES
+                    .iter()
+                    .map(|(n, _)| (*n).to_owned())
+                    .collect(),
             })?;
         EnvSpec::from_toml_str(text)
     }
@@ -231,11 +239,11 @@ impl EnvSpec {
     /// names the option at fault.
     pub fn with_overrides_json(&self, overrides: &str) -> Result<EnvSpec, SpecError> {
         let patch: serde_json::Value = serde_json::from_str(overrides)
-            .map_err(|e| SpecError(format!("malformed overrides: {e}")))?;
+            .map_err(|e| SpecError::malformed_overrides(overrides, &e))?;
         let serde_json::Value::Object(patch) = patch else {
-            return Err(SpecError(format!(
-                "overrides must be a JSON object, got {patch}"
-            )));
+            return Err(SpecError::NotAnObject {
+                got: patch.to_string(),
+            });
         };
         let base = serde_json::to_value(self).expect("a spec always serialises");
         let known: Vec<String> = base
@@ -260,22 +268,25 @@ impl EnvSpec {
         let mut merged = base.clone();
         for (key, value) in &patch {
             if !known.contains(key) {
-                return Err(SpecError(format!(
-                    "unknown option {key:?}: the options are {known:?}"
-                )));
+                return Err(SpecError::UnknownOption {
+                    key: key.clone(),
+                    known,
+                });
             }
             let mut alone = base.clone();
             apply(&mut alone, key, value);
             if let Err(e) = serde_json::from_value::<EnvSpec>(alone) {
-                return Err(SpecError(format!("option {key} = {value}: {e}")));
+                return Err(SpecError::BadOption {
+                    key: key.clone(),
+                    value: value.to_string(),
+                    detail: e.to_string(),
+                });
             }
             apply(&mut merged, key, value);
         }
-        let spec: EnvSpec = serde_json::from_value(merged).map_err(|e| {
-            SpecError(format!(
-                "bad options {}: {e}",
-                serde_json::Value::Object(patch)
-            ))
+        let spec: EnvSpec = serde_json::from_value(merged).map_err(|e| SpecError::BadOptions {
+            options: serde_json::Value::Object(patch).to_string(),
+            detail: e.to_string(),
         })?;
         spec.validate()?;
         Ok(spec)
@@ -283,32 +294,33 @@ impl EnvSpec {
 
     pub fn validate(&self) -> Result<(), SpecError> {
         if self.id.trim().is_empty() {
-            return Err(SpecError("id = \"\": must name the env".into()));
+            return Err(SpecError::EmptyId {
+                id: self.id.clone(),
+            });
         }
         positive("dt_s", self.dt_s)?;
         positive("horizon_s", self.horizon_s)?;
-        if self.substeps == 0 {
-            return Err(SpecError("substeps = 0: must be at least 1".into()));
-        }
+        within(
+            "substeps",
+            self.substeps.into(),
+            Interval::closed(1.0, u32::MAX.into()),
+        )?;
         if self.horizon_s < self.dt_s {
-            return Err(SpecError(format!(
-                "horizon_s = {}: shorter than one control interval (dt_s = {})",
-                self.horizon_s, self.dt_s
-            )));
+            return Err(SpecError::HorizonTooShort {
+                horizon_s: self.horizon_s,
+                dt_s: self.dt_s,
+            });
         }
-        positive("elevator_limit_deg", self.elevator_limit_deg)?;
-        if self.elevator_limit_deg >= 90.0 {
-            return Err(SpecError(format!(
-                "elevator_limit_deg = {}: must be below 90",
-                self.elevator_limit_deg
-            )));
-        }
-        if !(self.divergence_penalty.is_finite() && self.divergence_penalty >= 0.0) {
-            return Err(SpecError(format!(
-                "divergence_penalty = {}: must be a finite number >= 0",
-                self.divergence_penalty
-            )));
-        }
+        within(
+            "elevator_limit_deg",
+            self.elevator_limit_deg,
+            Interval::open(0.0, 90.0),
+        )?;
+        within(
+            "divergence_penalty",
+            self.divergence_penalty,
+            Interval::closed(0.0, f64::MAX),
+        )?;
         if let Actuator::Lag {
             tau_s,
             rate_limit_deg_s,
@@ -319,10 +331,7 @@ impl EnvSpec {
             // only for h <= 2.78 tau; beyond it the tail overshoots past the limit.
             let h = self.dt_s / self.substeps as f64;
             if tau_s < 0.5 * h {
-                return Err(SpecError(format!(
-                    "actuator.tau_s = {tau_s}: below half the integration step \
-                     (dt_s / substeps = {h}), where RK4 is unstable; raise substeps"
-                )));
+                return Err(SpecError::LagTooFast { tau_s, step_s: h });
             }
             if let Some(r) = rate_limit_deg_s {
                 positive("actuator.rate_limit_deg_s", r)?;
@@ -346,10 +355,12 @@ impl EnvSpec {
             ),
         ] {
             if r[0].abs() >= bound || r[1].abs() >= bound {
-                return Err(SpecError(format!(
-                    "{key} = [{}, {}]: reaches the divergence bound {bound}",
-                    r[0], r[1]
-                )));
+                return Err(SpecError::ReachesDivergence {
+                    key,
+                    low: r[0],
+                    high: r[1],
+                    bound,
+                });
             }
         }
         positive("recovery.tolerance_deg", self.recovery.tolerance_deg)?;

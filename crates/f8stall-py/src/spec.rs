@@ -13,7 +13,7 @@ pub struct Spec {
 }
 
 fn value_error(e: f8_plant::SpecError) -> PyErr {
-    PyValueError::new_err(e.0)
+    PyValueError::new_err(e.to_string())
 }
 
 #[pymethods]

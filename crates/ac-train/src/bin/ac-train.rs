@@ -115,7 +115,10 @@ fn train(
     out: &Path,
     resume: bool,
 ) -> Result<(), String> {
-    let spec = env.map(EnvSpec::from_path).transpose().map_err(|e| e.0)?;
+    let spec = env
+        .map(EnvSpec::from_path)
+        .transpose()
+        .map_err(|e| e.to_string())?;
     let config = config_path.map(TrainConfig::from_path).transpose()?;
     let mut trainer = if resume {
         let file = PolicyFile::load(out).map_err(|e| format!("--resume: {e}"))?;

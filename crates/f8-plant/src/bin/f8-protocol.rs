@@ -38,14 +38,14 @@ fn load(env: Option<&str>) -> Result<EnvSpec, String> {
     if path.exists() || !builtin {
         EnvSpec::from_path(path).map_err(|e| {
             if path.exists() {
-                e.0
+                e.to_string()
             } else {
                 let ids: Vec<_> = BUILTIN_SPEC_SOURCES.iter().map(|(id, _)| *id).collect();
-                format!("{}; nor is {env:?} a built-in id {ids:?}", e.0)
+                format!("{e}; nor is {env:?} a built-in id {ids:?}")
             }
         })
     } else {
-        EnvSpec::builtin(env).map_err(|e| e.0)
+        EnvSpec::builtin(env).map_err(|e| e.to_string())
     }
 }
 

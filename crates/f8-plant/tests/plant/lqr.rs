@@ -3,7 +3,7 @@
 
 use f8_plant::controller::paper_lqr_gain;
 use f8_plant::cost::{q_matrix, R_WEIGHT};
-use f8_plant::lqr::{dlqr, lqr, solve_care, solve_dare};
+use f8_plant::lqr::{dlqr, lqr, solve_care, solve_dare, Riccati, RiccatiError};
 use f8_plant::model::{a_matrix, b_vector};
 use f8_plant::{Controller, EnvSpec, Linear, Plant, PlantState};
 use nalgebra::DMatrix;
@@ -154,6 +154,81 @@ proptest! {
 fn singular_r_is_an_error_not_a_panic() {
     let (a, b, q, _) = f8();
     let r = DMatrix::zeros(1, 1);
-    assert!(lqr(&a, &b, &q, &r).unwrap_err().0.contains('R'));
+    assert!(lqr(&a, &b, &q, &r).unwrap_err().to_string().contains('R'));
     assert!(dlqr(&a, &b, &q, &r).is_err());
+}
+
+#[test]
+fn solver_errors_name_the_matrix_at_fault() {
+    let (a, b, q, r) = f8();
+    let singular = DMatrix::zeros(1, 1);
+    assert_eq!(
+        lqr(&a, &b, &q, &singular).unwrap_err(),
+        RiccatiError::Singular { matrix: "R" }
+    );
+    assert_eq!(
+        solve_dare(&a, &b, &q, &singular).unwrap_err(),
+        RiccatiError::Singular { matrix: "R" }
+    );
+    let q2 = DMatrix::identity(2, 2);
+    for e in [
+        solve_care(&a, &b, &q2, &r).unwrap_err(),
+        solve_dare(&a, &b, &q2, &r).unwrap_err(),
+    ] {
+        assert_eq!(
+            e,
+            RiccatiError::Dimensions {
+                matrix: "Q",
+                got: (2, 2),
+                expected: (3, 3)
+            }
+        );
+        assert_eq!(e.to_string(), "Riccati solver: Q is 2x2, expected 3x3");
+    }
+    let b_wide = DMatrix::zeros(2, 1);
+    assert!(matches!(
+        lqr(&a, &b_wide, &q, &r),
+        Err(RiccatiError::Dimensions { matrix: "B", .. })
+    ));
+    let r_big = DMatrix::identity(2, 2);
+    assert!(matches!(
+        dlqr(&a, &b, &q, &r_big),
+        Err(RiccatiError::Dimensions { matrix: "R", .. })
+    ));
+    let empty = DMatrix::zeros(0, 0);
+    assert!(matches!(
+        solve_care(&empty, &b, &q, &r),
+        Err(RiccatiError::Dimensions { matrix: "A", .. })
+    ));
+}
+
+#[test]
+fn an_unstabilisable_system_is_an_error() {
+    // An unstable mode that the input cannot reach: no stabilising solution exists.
+    let a = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -1.0]);
+    let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+    let q = DMatrix::identity(2, 2);
+    let r = DMatrix::identity(1, 1);
+    let e = solve_care(&a, &b, &q, &r).unwrap_err();
+    assert_eq!(
+        e,
+        RiccatiError::NoStabilisingSolution {
+            equation: Riccati::Continuous
+        }
+    );
+    assert!(lqr(&a, &b, &q, &r).is_err());
+    let ad = DMatrix::from_row_slice(2, 2, &[1.5, 0.0, 0.0, 0.5]);
+    let e = solve_dare(&ad, &b, &q, &r).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            RiccatiError::NoStabilisingSolution {
+                equation: Riccati::Discrete
+            } | RiccatiError::NotConverged {
+                equation: Riccati::Discrete,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
 }

@@ -1,8 +1,9 @@
 //! Env specs: round trips, every malformed spec rejected with the key named,
 //! overrides, and what a spec builds.
 
+use f8_plant::spec::{cut, Interval, QUOTE_MAX_CHARS};
 use f8_plant::spec::{Divergence, InitialState, Recovery, BUILTIN_SPEC_SOURCES};
-use f8_plant::{Actuator, EnvSpec, Model};
+use f8_plant::{Actuator, EnvSpec, Model, SpecError};
 use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -54,7 +55,7 @@ fn the_paper_spec_is_the_papers_setting() {
 
 #[test]
 fn unknown_builtin_id_lists_the_known_ones() {
-    let e = EnvSpec::builtin("F8Stall-v9").unwrap_err().0;
+    let e = EnvSpec::builtin("F8Stall-v9").unwrap_err().to_string();
     assert!(
         e.contains("F8Stall-v9") && e.contains("F8StallLag-v0"),
         "{e}"
@@ -254,7 +255,10 @@ fn every_malformed_spec_is_rejected_naming_the_key() {
         let text = PAPER.replacen(from, to, 1);
         match EnvSpec::from_toml_str(&text) {
             Ok(_) => panic!("accepted {to:?}"),
-            Err(e) => assert!(names(&e.0, key), "{to:?}: error does not name {key:?}: {e}"),
+            Err(e) => assert!(
+                names(&e.to_string(), key),
+                "{to:?}: error does not name {key:?}: {e}"
+            ),
         }
     }
 }
@@ -264,10 +268,10 @@ fn a_bad_file_is_named_with_its_error() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("bad.toml");
     std::fs::write(&path, PAPER.replacen("dt_s = 0.01", "dt_s = -1.0", 1)).unwrap();
-    let e = EnvSpec::from_path(&path).unwrap_err().0;
+    let e = EnvSpec::from_path(&path).unwrap_err().to_string();
     assert!(e.contains("bad.toml") && e.contains("dt_s"), "{e}");
     let missing = dir.path().join("missing.toml");
-    let e = EnvSpec::from_path(&missing).unwrap_err().0;
+    let e = EnvSpec::from_path(&missing).unwrap_err().to_string();
     assert!(e.contains("missing.toml"), "{e}");
 }
 
@@ -308,7 +312,10 @@ fn overrides_replace_keys_and_reject_unknown_ones_by_name() {
         (r#"{"horizon_s": 0.001}"#, "horizon_s"),
         (r#"{"elevator_limit_deg": 95}"#, "elevator_limit_deg"),
     ] {
-        let e = paper.with_overrides_json(overrides).unwrap_err().0;
+        let e = paper
+            .with_overrides_json(overrides)
+            .unwrap_err()
+            .to_string();
         assert!(
             names(&e, key),
             "{overrides}: error does not name {key:?}: {e}"
@@ -426,11 +433,152 @@ proptest! {
     fn random_valid_specs_round_trip(spec in valid_specs()) {
         prop_assert!(spec.validate().is_ok(), "{:?}", spec.validate());
         let text = spec.to_toml_string();
-        let back = EnvSpec::from_toml_str(&text);
+        let back = EnvSpec::from_toml_str(&text).map_err(|e| e.to_string());
         prop_assert_eq!(back.as_ref(), Ok(&spec), "{}", text);
         // And through the JSON the Python binding uses.
         let json = serde_json::to_string(&spec).unwrap();
         let from_json = EnvSpec::default().with_overrides_json(&json).unwrap();
         prop_assert_eq!(from_json, spec);
     }
+}
+
+#[test]
+fn errors_are_typed_and_name_the_key_and_the_value() {
+    let e = EnvSpec::from_toml_str(&PAPER.replacen("dt_s = 0.01", "dt_s = -0.5", 1)).unwrap_err();
+    assert!(
+        matches!(e, SpecError::NotPositive { key: "dt_s", value } if value == -0.5),
+        "{e:?}"
+    );
+    assert_eq!(e.key(), Some("dt_s"));
+    assert_eq!(
+        e.to_string(),
+        "dt_s = -0.5: must be a positive finite number"
+    );
+
+    // Extreme numbers in exponent form, not hundreds of digits.
+    let e = EnvSpec::from_toml_str(&PAPER.replacen(
+        "elevator_limit_deg = 25.0",
+        "elevator_limit_deg = 1e300",
+        1,
+    ))
+    .unwrap_err();
+    assert!(
+        matches!(e, SpecError::OutOfRange { key: "elevator_limit_deg", value, range }
+            if value == 1e300 && range == Interval::open(0.0, 90.0)),
+        "{e:?}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "elevator_limit_deg = 1e300: must be in (0, 90)"
+    );
+
+    let e = EnvSpec::builtin("F8Stall-v9").unwrap_err();
+    let SpecError::UnknownId { id, known } = &e else {
+        panic!("{e:?}")
+    };
+    assert_eq!(id, "F8Stall-v9");
+    assert_eq!(known.len(), BUILTIN_SPEC_SOURCES.len());
+
+    let e = EnvSpec::from_toml_str(&PAPER.replacen("[recovery]", "[recovry]", 1)).unwrap_err();
+    assert!(matches!(e, SpecError::Malformed { .. }), "{e:?}");
+    assert_eq!(e.key(), None);
+}
+
+#[test]
+fn a_file_error_wraps_the_spec_error_as_its_source() {
+    use std::error::Error;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.toml");
+    std::fs::write(&path, PAPER.replacen("substeps = 1", "substeps = 0", 1)).unwrap();
+    let e = EnvSpec::from_path(&path).unwrap_err();
+    let SpecError::InFile { path: at, source } = &e else {
+        panic!("{e:?}")
+    };
+    assert_eq!(at, &path);
+    assert_eq!(e.key(), Some("substeps"));
+    assert_eq!(e.source().unwrap().to_string(), source.to_string());
+    assert_eq!(e.to_string(), format!("{}: {source}", path.display()));
+
+    let e = EnvSpec::from_path(&dir.path().join("missing.toml")).unwrap_err();
+    let SpecError::Read { source, .. } = &e else {
+        panic!("{e:?}")
+    };
+    assert_eq!(source.kind(), std::io::ErrorKind::NotFound);
+}
+
+#[test]
+fn long_quoted_values_are_cut() {
+    let long = "x".repeat(500);
+    assert_eq!(cut(&long).chars().count(), QUOTE_MAX_CHARS);
+    assert!(cut(&long).ends_with("..."));
+    assert_eq!(cut("short"), "short");
+    // On a character boundary, whatever the characters.
+    let wide = "\u{00e9}".repeat(200);
+    assert_eq!(cut(&wide).chars().count(), QUOTE_MAX_CHARS);
+
+    let e = EnvSpec::builtin(&long).unwrap_err().to_string();
+    assert!(e.len() < 300 && e.contains("xxx..."), "{e}");
+    let paper = EnvSpec::default();
+    let e = paper
+        .with_overrides_json(&format!(r#"{{"{long}": 1}}"#))
+        .unwrap_err()
+        .to_string();
+    assert!(e.len() < 400, "{e}");
+    let e = paper
+        .with_overrides_json(&format!(r#"{{"model": "{long}"}}"#))
+        .unwrap_err();
+    assert!(
+        matches!(&e, SpecError::BadOption { key, value, .. } if key == "model" && value.len() > 500),
+        "{e:?}"
+    );
+    assert!(e.to_string().starts_with("option model = \"xxx"), "{e}");
+}
+
+#[test]
+fn non_finite_numbers_in_overrides_name_the_option() {
+    // What Python's json.dumps writes for float("nan") and the infinities.
+    let paper = EnvSpec::default();
+    for (json, key, token) in [
+        (r#"{"dt_s": NaN}"#, "dt_s", "NaN"),
+        (
+            r#"{"substeps": 2, "horizon_s": -Infinity}"#,
+            "horizon_s",
+            "-Infinity",
+        ),
+        (
+            r#"{"recovery": {"band_deg": Infinity}}"#,
+            "band_deg",
+            "Infinity",
+        ),
+    ] {
+        let e = paper.with_overrides_json(json).unwrap_err();
+        assert!(
+            matches!(&e, SpecError::MalformedOverrides { near_key: Some(k), token: Some(t), .. }
+                if k == key && t == token),
+            "{json}: {e:?}"
+        );
+        let message = e.to_string();
+        assert!(
+            message.starts_with(&format!("option {key} = {token}: not a finite number")),
+            "{message}"
+        );
+    }
+    // Any other syntax error names the option it was in.
+    let e = paper
+        .with_overrides_json(r#"{"dt_s": 0.01, "substeps": ]}"#)
+        .unwrap_err();
+    assert_eq!(e.key(), Some("substeps"), "{e:?}");
+    assert!(e.to_string().contains("\"substeps\""), "{e}");
+    let e = paper.with_overrides_json("{").unwrap_err();
+    assert!(
+        matches!(
+            &e,
+            SpecError::MalformedOverrides {
+                near_key: None,
+                token: None,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
 }
