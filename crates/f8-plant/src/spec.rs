@@ -14,6 +14,7 @@ use crate::model::Model;
 use crate::plant::{Plant, PlantState};
 
 mod error;
+pub mod limits;
 pub use error::{cut, Interval, SpecError, QUOTE_MAX_CHARS};
 
 /// The specs shipped with the crate (and so inside the Python wheel).
@@ -158,14 +159,6 @@ impl Default for EnvSpec {
     }
 }
 
-fn positive(key: &'static str, value: f64) -> Result<(), SpecError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(SpecError::NotPositive { key, value })
-    }
-}
-
 fn within(key: &'static str, value: f64, range: Interval) -> Result<(), SpecError> {
     if range.contains(value) {
         Ok(())
@@ -298,35 +291,42 @@ impl EnvSpec {
                 id: self.id.clone(),
             });
         }
-        positive("dt_s", self.dt_s)?;
-        positive("horizon_s", self.horizon_s)?;
-        within(
-            "substeps",
-            self.substeps.into(),
-            Interval::closed(1.0, u32::MAX.into()),
-        )?;
-        if self.horizon_s < self.dt_s {
+        // Before dt_s's own bound: a horizon shorter than one interval is the fault to
+        // name whatever dt_s was meant to be (`dt_s = 1, horizon_s = 0.5` reads as a
+        // horizon too short).
+        if self.dt_s > 0.0 && self.horizon_s > 0.0 && self.horizon_s < self.dt_s {
             return Err(SpecError::HorizonTooShort {
                 horizon_s: self.horizon_s,
                 dt_s: self.dt_s,
             });
         }
+        within("dt_s", self.dt_s, limits::DT_S)?;
+        within("horizon_s", self.horizon_s, limits::HORIZON_S)?;
+        within("substeps", self.substeps.into(), limits::SUBSTEPS)?;
+        let steps = (self.horizon_s / self.dt_s).round();
+        if steps > limits::MAX_EPISODE_STEPS as f64 {
+            return Err(SpecError::TooManySteps {
+                horizon_s: self.horizon_s,
+                dt_s: self.dt_s,
+                steps,
+            });
+        }
         within(
             "elevator_limit_deg",
             self.elevator_limit_deg,
-            Interval::open(0.0, 90.0),
+            limits::ELEVATOR_LIMIT_DEG,
         )?;
         within(
             "divergence_penalty",
             self.divergence_penalty,
-            Interval::closed(0.0, f64::MAX),
+            limits::DIVERGENCE_PENALTY,
         )?;
         if let Actuator::Lag {
             tau_s,
             rate_limit_deg_s,
         } = self.actuator
         {
-            positive("actuator.tau_s", tau_s)?;
+            within("actuator.tau_s", tau_s, limits::TAU_S)?;
             // RK4 on udot = (c - u) / tau keeps u between its start and the command
             // only for h <= 2.78 tau; beyond it the tail overshoots past the limit.
             let h = self.dt_s / self.substeps as f64;
@@ -334,7 +334,7 @@ impl EnvSpec {
                 return Err(SpecError::LagTooFast { tau_s, step_s: h });
             }
             if let Some(r) = rate_limit_deg_s {
-                positive("actuator.rate_limit_deg_s", r)?;
+                within("actuator.rate_limit_deg_s", r, limits::RATE_LIMIT_DEG_S)?;
             }
         }
         let s = &self.initial_state;
@@ -342,9 +342,21 @@ impl EnvSpec {
         range("initial_state.theta_deg", s.theta_deg)?;
         range("initial_state.pitch_rate_deg_s", s.pitch_rate_deg_s)?;
         let d = &self.divergence;
-        positive("divergence.alpha_deg", d.alpha_deg)?;
-        positive("divergence.theta_deg", d.theta_deg)?;
-        positive("divergence.pitch_rate_deg_s", d.pitch_rate_deg_s)?;
+        within(
+            "divergence.alpha_deg",
+            d.alpha_deg,
+            limits::DIVERGENCE_ANGLE_DEG,
+        )?;
+        within(
+            "divergence.theta_deg",
+            d.theta_deg,
+            limits::DIVERGENCE_ANGLE_DEG,
+        )?;
+        within(
+            "divergence.pitch_rate_deg_s",
+            d.pitch_rate_deg_s,
+            limits::DIVERGENCE_PITCH_RATE_DEG_S,
+        )?;
         for (key, r, bound) in [
             ("initial_state.alpha_deg", s.alpha_deg, d.alpha_deg),
             ("initial_state.theta_deg", s.theta_deg, d.theta_deg),
@@ -363,8 +375,16 @@ impl EnvSpec {
                 });
             }
         }
-        positive("recovery.tolerance_deg", self.recovery.tolerance_deg)?;
-        positive("recovery.band_deg", self.recovery.band_deg)?;
+        within(
+            "recovery.tolerance_deg",
+            self.recovery.tolerance_deg,
+            limits::RECOVERY_DEG,
+        )?;
+        within(
+            "recovery.band_deg",
+            self.recovery.band_deg,
+            limits::RECOVERY_DEG,
+        )?;
         Ok(())
     }
 
@@ -384,7 +404,8 @@ impl EnvSpec {
         }
     }
 
-    /// Control intervals in the horizon.
+    /// Control intervals in the horizon (at most [`limits::MAX_EPISODE_STEPS`] in a
+    /// valid spec).
     pub fn max_episode_steps(&self) -> usize {
         (self.horizon_s / self.dt_s).round() as usize
     }

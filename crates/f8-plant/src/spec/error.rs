@@ -135,9 +135,6 @@ pub enum SpecError {
     #[error("id = {:?}: must name the env", cut(.id))]
     EmptyId { id: String },
 
-    #[error("{key} = {}: must be a positive finite number", Num(*.value))]
-    NotPositive { key: &'static str, value: f64 },
-
     #[error("{key} = {}: must be in {range}", Num(*.value))]
     OutOfRange {
         key: &'static str,
@@ -177,6 +174,19 @@ pub enum SpecError {
         Num(*.dt_s)
     )]
     HorizonTooShort { horizon_s: f64, dt_s: f64 },
+
+    #[error(
+        "horizon_s = {}: {} control intervals of dt_s = {}, more than the {} allowed",
+        Num(*.horizon_s),
+        Num(*.steps),
+        Num(*.dt_s),
+        super::limits::MAX_EPISODE_STEPS
+    )]
+    TooManySteps {
+        horizon_s: f64,
+        dt_s: f64,
+        steps: f64,
+    },
 
     #[error(
         "actuator.tau_s = {}: below half the integration step (dt_s / substeps = {}), \
@@ -233,11 +243,10 @@ impl SpecError {
         match self {
             SpecError::InFile { source, .. } => source.key(),
             SpecError::EmptyId { .. } => Some("id"),
-            SpecError::NotPositive { key, .. }
-            | SpecError::OutOfRange { key, .. }
+            SpecError::OutOfRange { key, .. }
             | SpecError::BadRange { key, .. }
             | SpecError::ReachesDivergence { key, .. } => Some(key),
-            SpecError::HorizonTooShort { .. } => Some("horizon_s"),
+            SpecError::HorizonTooShort { .. } | SpecError::TooManySteps { .. } => Some("horizon_s"),
             SpecError::LagTooFast { .. } => Some("actuator.tau_s"),
             SpecError::MalformedOverrides { near_key, .. } => near_key.as_deref(),
             SpecError::UnknownOption { key, .. } | SpecError::BadOption { key, .. } => Some(key),

@@ -1,7 +1,7 @@
 //! Env specs: round trips, every malformed spec rejected with the key named,
 //! overrides, and what a spec builds.
 
-use f8_plant::spec::{cut, Interval, QUOTE_MAX_CHARS};
+use f8_plant::spec::{cut, limits, Interval, QUOTE_MAX_CHARS};
 use f8_plant::spec::{Divergence, InitialState, Recovery, BUILTIN_SPEC_SOURCES};
 use f8_plant::{Actuator, EnvSpec, Model, SpecError};
 use proptest::prelude::*;
@@ -446,14 +446,12 @@ proptest! {
 fn errors_are_typed_and_name_the_key_and_the_value() {
     let e = EnvSpec::from_toml_str(&PAPER.replacen("dt_s = 0.01", "dt_s = -0.5", 1)).unwrap_err();
     assert!(
-        matches!(e, SpecError::NotPositive { key: "dt_s", value } if value == -0.5),
+        matches!(e, SpecError::OutOfRange { key: "dt_s", value, range }
+            if value == -0.5 && range == limits::DT_S),
         "{e:?}"
     );
     assert_eq!(e.key(), Some("dt_s"));
-    assert_eq!(
-        e.to_string(),
-        "dt_s = -0.5: must be a positive finite number"
-    );
+    assert_eq!(e.to_string(), "dt_s = -0.5: must be in (0, 0.1]");
 
     // Extreme numbers in exponent form, not hundreds of digits.
     let e = EnvSpec::from_toml_str(&PAPER.replacen(
@@ -581,4 +579,271 @@ fn non_finite_numbers_in_overrides_name_the_option() {
         ),
         "{e:?}"
     );
+}
+
+/// Sets one spec number.
+type Set = fn(&mut EnvSpec, f64);
+
+fn lag(spec: &mut EnvSpec, tau_s: f64, rate_limit_deg_s: Option<f64>) {
+    spec.actuator = Actuator::Lag {
+        tau_s,
+        rate_limit_deg_s,
+    };
+}
+
+/// One bounded spec number: its key, how to set it, its bound, and the largest and
+/// smallest values allowed (`None` where the end is open).
+struct Bounded {
+    key: &'static str,
+    set: Set,
+    range: Interval,
+    max: Option<f64>,
+    min: Option<f64>,
+}
+
+const BOUNDS: &[Bounded] = &[
+    Bounded {
+        key: "dt_s",
+        set: |s, v| s.dt_s = v,
+        range: limits::DT_S,
+        max: Some(0.1),
+        min: None,
+    },
+    Bounded {
+        key: "substeps",
+        set: |s, v| s.substeps = v as u32,
+        range: limits::SUBSTEPS,
+        max: Some(1000.0),
+        min: Some(1.0),
+    },
+    Bounded {
+        key: "horizon_s",
+        set: |s, v| s.horizon_s = v,
+        range: limits::HORIZON_S,
+        max: Some(3600.0),
+        min: None,
+    },
+    Bounded {
+        key: "elevator_limit_deg",
+        set: |s, v| s.elevator_limit_deg = v,
+        range: limits::ELEVATOR_LIMIT_DEG,
+        max: None,
+        min: None,
+    },
+    Bounded {
+        key: "divergence_penalty",
+        set: |s, v| s.divergence_penalty = v,
+        range: limits::DIVERGENCE_PENALTY,
+        max: Some(1e6),
+        min: Some(0.0),
+    },
+    Bounded {
+        key: "actuator.tau_s",
+        set: |s, v| lag(s, v, None),
+        range: limits::TAU_S,
+        max: Some(10.0),
+        min: None,
+    },
+    Bounded {
+        key: "actuator.rate_limit_deg_s",
+        set: |s, v| lag(s, 0.05, Some(v)),
+        range: limits::RATE_LIMIT_DEG_S,
+        max: Some(1e4),
+        min: None,
+    },
+    Bounded {
+        key: "recovery.tolerance_deg",
+        set: |s, v| s.recovery.tolerance_deg = v,
+        range: limits::RECOVERY_DEG,
+        max: Some(45.0),
+        min: None,
+    },
+    Bounded {
+        key: "recovery.band_deg",
+        set: |s, v| s.recovery.band_deg = v,
+        range: limits::RECOVERY_DEG,
+        max: Some(45.0),
+        min: None,
+    },
+    Bounded {
+        key: "divergence.alpha_deg",
+        set: |s, v| s.divergence.alpha_deg = v,
+        range: limits::DIVERGENCE_ANGLE_DEG,
+        max: Some(180.0),
+        min: None,
+    },
+    Bounded {
+        key: "divergence.theta_deg",
+        set: |s, v| s.divergence.theta_deg = v,
+        range: limits::DIVERGENCE_ANGLE_DEG,
+        max: Some(180.0),
+        min: None,
+    },
+    Bounded {
+        key: "divergence.pitch_rate_deg_s",
+        set: |s, v| s.divergence.pitch_rate_deg_s = v,
+        range: limits::DIVERGENCE_PITCH_RATE_DEG_S,
+        max: Some(3600.0),
+        min: None,
+    },
+];
+
+#[test]
+fn every_spec_number_is_bounded_and_the_error_names_key_value_and_range() {
+    let paper = EnvSpec::default();
+    let check = |key: &str, set: Set, range: Interval, value: f64, inside: bool| {
+        let mut spec = paper.clone();
+        set(&mut spec, value);
+        match (spec.validate(), inside) {
+            (Ok(()), true) => {}
+            (
+                Err(SpecError::OutOfRange {
+                    key: k,
+                    value: v,
+                    range: r,
+                }),
+                false,
+            ) => {
+                assert_eq!((k, r), (key, range), "{key} = {value}");
+                assert_eq!(v.to_bits(), value.to_bits(), "{key}");
+                let message = spec.validate().unwrap_err().to_string();
+                assert!(
+                    names(&message, key) && message.ends_with(&format!("must be in {range}")),
+                    "{message}"
+                );
+            }
+            (got, _) => panic!("{key} = {value}: {got:?}, expected inside = {inside}"),
+        }
+    };
+    for &Bounded {
+        key,
+        set,
+        range,
+        max,
+        min,
+    } in BOUNDS
+    {
+        // Each end: the value on it (or just inside an open end) passes, the next
+        // float beyond it fails.
+        let (hi_in, hi_out) = match max {
+            Some(m) => (
+                m,
+                if key == "substeps" {
+                    m + 1.0
+                } else {
+                    m.next_up()
+                },
+            ),
+            None => (range.max.next_down(), range.max),
+        };
+        check(key, set, range, hi_in, true);
+        check(key, set, range, hi_out, false);
+        if let Some(m) = min {
+            check(key, set, range, m, true);
+            check(key, set, range, m - 1.0, false);
+        } else {
+            check(key, set, range, range.min, false);
+        }
+        if key != "substeps" {
+            check(key, set, range, f64::NAN, false);
+        }
+    }
+    assert_eq!(limits::ELEVATOR_LIMIT_DEG, Interval::open(0.0, 90.0));
+}
+
+#[test]
+fn an_episode_has_at_most_ten_million_control_intervals() {
+    let mut spec = EnvSpec {
+        dt_s: 1e-4,
+        horizon_s: 1000.0,
+        ..EnvSpec::default()
+    };
+    spec.validate().unwrap();
+    assert_eq!(spec.max_episode_steps(), limits::MAX_EPISODE_STEPS);
+    spec.horizon_s = 1000.0001;
+    let e = spec.validate().unwrap_err();
+    assert!(matches!(e, SpecError::TooManySteps { .. }), "{e:?}");
+    assert_eq!(
+        e.to_string(),
+        "horizon_s = 1000.0001: 10000001 control intervals of dt_s = 0.0001, more than \
+         the 10000000 allowed"
+    );
+    // However small the interval: no overflow into a wrapped count.
+    spec.dt_s = 1e-300;
+    assert!(matches!(
+        spec.validate(),
+        Err(SpecError::TooManySteps { .. })
+    ));
+}
+
+/// The messages the Python tests (tests/test_env.py) read: the Python side shows
+/// `str(err)` of these.
+#[test]
+fn the_messages_python_users_read() {
+    let paper = EnvSpec::default();
+    for (overrides, expected) in [
+        (r#"{"dt_s": -0.01}"#, "dt_s = -0.01"),
+        (r#"{"dt_s": 1.0, "horizon_s": 0.5}"#, "horizon_s = 0.5"),
+        (r#"{"elevator_limit_deg": 95.0}"#, "elevator_limit_deg = 95"),
+        (r#"{"substeps": 0}"#, "substeps = 0"),
+        (
+            r#"{"actuator": {"kind": "lag", "tau_s": -1.0}}"#,
+            "actuator.tau_s = -1",
+        ),
+        (
+            r#"{"initial_state": {"alpha_deg": [10.0, 70.0]}}"#,
+            "initial_state.alpha_deg",
+        ),
+        (r#"{"model": "linear"}"#, "linear"),
+        (r#"{"actuator": {"kind": "hydraulic"}}"#, "hydraulic"),
+    ] {
+        let e = paper
+            .with_overrides_json(overrides)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(expected), "{overrides}: {e}");
+    }
+}
+
+/// Why `dt_s` stops at 0.1 s: the 3rd-order law still recovers the aircraft from a
+/// small and a 25 deg upset there, and a step from anywhere inside the widest
+/// divergence bounds, with any elevator, stays finite.
+#[test]
+fn at_the_largest_dt_the_plant_still_flies() {
+    use f8_plant::{run_from_alpha, GarrardJordan, PlantState};
+    let law = GarrardJordan::third_order();
+    for spec in EnvSpec::builtin_all() {
+        let spec = EnvSpec {
+            dt_s: limits::DT_S.max,
+            ..spec
+        };
+        spec.validate().unwrap();
+        for alpha0_deg in [1.0, 25.0] {
+            let m = run_from_alpha(&spec, &law, alpha0_deg);
+            assert!(m.recovered, "{} from {alpha0_deg} deg: {m:?}", spec.id);
+        }
+        let mut plant = spec.plant();
+        plant.elevator.limit_rad = limits::ELEVATOR_LIMIT_DEG.max.to_radians();
+        let (a, t, q) = (
+            limits::DIVERGENCE_ANGLE_DEG.max.to_radians(),
+            limits::DIVERGENCE_ANGLE_DEG.max.to_radians(),
+            limits::DIVERGENCE_PITCH_RATE_DEG_S.max.to_radians(),
+        );
+        for sa in [-1.0, -0.5, 0.0, 0.5, 1.0] {
+            for st in [-1.0, 0.0, 1.0] {
+                for sq in [-1.0, -0.3, 0.0, 0.3, 1.0] {
+                    for su in [-1.0, 0.0, 1.0] {
+                        let x = PlantState::new(sa * a, st * t, sq * q, 0.0);
+                        let out = plant.step(&x, su * plant.elevator.limit_rad);
+                        assert!(
+                            out.state.iter().all(|v| v.is_finite()) && out.cost.is_finite(),
+                            "{}: {x} -> {}",
+                            spec.id,
+                            out.state
+                        );
+                    }
+                }
+            }
+        }
+    }
 }

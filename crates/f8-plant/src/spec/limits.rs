@@ -1,0 +1,60 @@
+//! The values each spec number may take. Every bound keeps a spec inside what the
+//! plant integrates meaningfully and what a caller can afford to run; the reason is
+//! given with each.
+
+use super::Interval;
+
+/// The control interval, s. With the command held over each interval the closed
+/// loop is sampled-data: the 3rd-order law (RK4, one substep) still settles from 1
+/// and 25 deg starts at 0.15 s (0.12 s with the 0.05 s elevator lag) but no longer at
+/// 0.2 s, against short-period time constants of ~0.3 s. 0.1 s keeps a margin below
+/// that; and from anywhere inside the widest divergence bounds one step at 0.1 s
+/// stays finite (so a departure ends the episode on numbers, not NaN).
+pub const DT_S: Interval = Interval::above(0.0, 0.1);
+
+/// RK4 steps per control interval. 1000 at the largest `dt_s` is a 1e-4 s step, far
+/// finer than the dynamics need, and tens of microseconds per control interval: more only
+/// holds the caller (Python's GIL, for one) for nothing.
+pub const SUBSTEPS: Interval = Interval::closed(1.0, 1000.0);
+
+/// The episode length, s. A stall recovery takes seconds; an hour is far past any
+/// use and keeps the control intervals of an episode countable.
+pub const HORIZON_S: Interval = Interval::above(0.0, 3600.0);
+
+/// Control intervals in the horizon (`horizon_s / dt_s`). A recorded flight keeps a
+/// sample per interval (64 bytes): 1e7 of them is ~640 MB, the most an episode may
+/// cost in memory.
+pub const MAX_EPISODE_STEPS: usize = 10_000_000;
+
+/// The elevator's saturation, deg. Past 90 deg the tail points the other way: no
+/// deflection limit.
+pub const ELEVATOR_LIMIT_DEG: Interval = Interval::open(0.0, 90.0);
+
+/// The cost added at divergence. Recovery costs are O(0.1-10); at 1e6 a float32
+/// return (the RL libraries' type) still resolves them to 1e6 * 2^-24 = 0.06, above
+/// that the penalty drowns the cost it is meant to sit beside.
+pub const DIVERGENCE_PENALTY: Interval = Interval::closed(0.0, 1e6);
+
+/// The elevator lag's time constant, s. Real actuators are ~0.05 s; 10 s is 30 times
+/// the short period's time constants, a tail that barely moves within a recovery:
+/// beyond that it is no actuator. (The lower end is set by the integration step:
+/// see `SpecError::LagTooFast`.)
+pub const TAU_S: Interval = Interval::above(0.0, 10.0);
+
+/// The elevator's rate limit, deg/s. At 1e4 deg/s the full 50 deg of travel takes
+/// 5 ms, no limit at all at these time scales: leave the key out instead.
+pub const RATE_LIMIT_DEG_S: Interval = Interval::above(0.0, 1e4);
+
+/// `recovery.tolerance_deg` and `recovery.band_deg`. The stall angle is 23.5 deg: a
+/// state "recovered" within more than 45 deg of trim says nothing.
+pub const RECOVERY_DEG: Interval = Interval::above(0.0, 45.0);
+
+/// `divergence.alpha_deg` and `divergence.theta_deg`. The states are unwrapped
+/// perturbation angles: past 180 deg the aircraft has turned over, departed by any
+/// reading.
+pub const DIVERGENCE_ANGLE_DEG: Interval = Interval::above(0.0, 180.0);
+
+/// `divergence.pitch_rate_deg_s`: 10 revolutions a second, beyond any airframe.
+/// Together with the angle bounds, the box from which one step at the largest
+/// `dt_s` stays finite.
+pub const DIVERGENCE_PITCH_RATE_DEG_S: Interval = Interval::above(0.0, 3600.0);
