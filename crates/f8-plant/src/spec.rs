@@ -110,6 +110,9 @@ fn default_dt() -> f64 {
 fn default_substeps() -> u32 {
     1
 }
+fn default_action_repeat() -> u32 {
+    1
+}
 fn default_horizon() -> f64 {
     30.0
 }
@@ -136,6 +139,11 @@ pub struct EnvSpec {
     pub dt_s: f64,
     #[serde(default = "default_substeps")]
     pub substeps: u32,
+    /// Control intervals over which one env step holds the agent's command: the agent
+    /// decides every [`EnvSpec::decision_interval_s`]. The protocol and the trainer
+    /// ignore it: they decide every `dt_s`.
+    #[serde(default = "default_action_repeat")]
+    pub action_repeat: u32,
     #[serde(default = "default_horizon")]
     pub horizon_s: f64,
     #[serde(default = "default_limit")]
@@ -291,13 +299,19 @@ impl EnvSpec {
                 id: self.id.clone(),
             });
         }
-        // Before dt_s's own bound: a horizon shorter than one interval is the fault to
+        within(
+            "action_repeat",
+            self.action_repeat.into(),
+            limits::ACTION_REPEAT,
+        )?;
+        // Before dt_s's own bound: a horizon shorter than one decision is the fault to
         // name whatever dt_s was meant to be (`dt_s = 1, horizon_s = 0.5` reads as a
         // horizon too short).
-        if self.dt_s > 0.0 && self.horizon_s > 0.0 && self.horizon_s < self.dt_s {
+        if self.dt_s > 0.0 && self.horizon_s > 0.0 && self.horizon_s < self.decision_interval_s() {
             return Err(SpecError::HorizonTooShort {
                 horizon_s: self.horizon_s,
                 dt_s: self.dt_s,
+                action_repeat: self.action_repeat,
             });
         }
         within("dt_s", self.dt_s, limits::DT_S)?;
@@ -402,6 +416,12 @@ impl EnvSpec {
             dt_s: self.dt_s,
             substeps: self.substeps,
         }
+    }
+
+    /// How long one env step holds the agent's command, s: `action_repeat` control
+    /// intervals.
+    pub fn decision_interval_s(&self) -> f64 {
+        f64::from(self.action_repeat) * self.dt_s
     }
 
     /// Control intervals in the horizon (at most [`limits::MAX_EPISODE_STEPS`] in a

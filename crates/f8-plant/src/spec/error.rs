@@ -168,12 +168,17 @@ pub enum SpecError {
         bound: f64,
     },
 
+    /// The horizon holds no decision (`action_repeat * dt_s`).
     #[error(
-        "horizon_s = {}: shorter than one control interval (dt_s = {})",
+        "horizon_s = {}: shorter than {}",
         Num(*.horizon_s),
-        Num(*.dt_s)
+        one_decision(*.dt_s, *.action_repeat)
     )]
-    HorizonTooShort { horizon_s: f64, dt_s: f64 },
+    HorizonTooShort {
+        horizon_s: f64,
+        dt_s: f64,
+        action_repeat: u32,
+    },
 
     #[error(
         "horizon_s = {}: {} control intervals of dt_s = {}, more than the {} allowed",
@@ -223,6 +228,18 @@ pub enum SpecError {
     /// Overrides each fine alone but not together.
     #[error("bad options {}: {detail}", cut(.options))]
     BadOptions { options: String, detail: String },
+}
+
+fn one_decision(dt_s: f64, action_repeat: u32) -> String {
+    if action_repeat == 1 {
+        format!("one control interval (dt_s = {})", Num(dt_s))
+    } else {
+        format!(
+            "one decision (action_repeat * dt_s = {action_repeat} * {} = {} s)",
+            Num(dt_s),
+            Num(f64::from(action_repeat) * dt_s)
+        )
+    }
 }
 
 fn malformed_overrides(near_key: Option<&str>, token: Option<&str>, detail: &str) -> String {

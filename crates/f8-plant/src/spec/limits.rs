@@ -17,6 +17,11 @@ pub const DT_S: Interval = Interval::above(0.0, 0.1);
 /// holds the caller (Python's GIL, for one) for nothing.
 pub const SUBSTEPS: Interval = Interval::closed(1.0, 1000.0);
 
+/// Control intervals (`dt_s`) over which one env step holds the agent's command. As
+/// with `SUBSTEPS`: at 1000 one decision spans 100 s at the largest `dt_s`, longer
+/// than any recovery, and more is one env step holding its caller for nothing.
+pub const ACTION_REPEAT: Interval = Interval::closed(1.0, 1000.0);
+
 /// The episode length, s. A stall recovery takes seconds; an hour is far past any
 /// use and keeps the control intervals of an episode countable.
 pub const HORIZON_S: Interval = Interval::above(0.0, 3600.0);

@@ -371,6 +371,7 @@ fn valid_specs() -> impl Strategy<Value = EnvSpec> {
         (
             1e-4..0.1f64,
             1..5u32,
+            1..5u32,
             1.0..100.0f64,
             1.0..89.0f64,
             0.0..1e3f64,
@@ -396,7 +397,7 @@ fn valid_specs() -> impl Strategy<Value = EnvSpec> {
         .prop_map(
             |(
                 (id, description, model),
-                (dt_s, substeps, horizon_s, limit, penalty),
+                (dt_s, substeps, action_repeat, horizon_s, limit, penalty),
                 actuator,
                 (a, t, q),
                 (da, dth, dq, tol, band),
@@ -406,6 +407,7 @@ fn valid_specs() -> impl Strategy<Value = EnvSpec> {
                 model,
                 dt_s,
                 substeps,
+                action_repeat,
                 horizon_s,
                 elevator_limit_deg: limit,
                 divergence_penalty: penalty,
@@ -617,6 +619,13 @@ const BOUNDS: &[Bounded] = &[
         min: Some(1.0),
     },
     Bounded {
+        key: "action_repeat",
+        set: |s, v| s.action_repeat = v as u32,
+        range: limits::ACTION_REPEAT,
+        max: Some(1000.0),
+        min: Some(1.0),
+    },
+    Bounded {
         key: "horizon_s",
         set: |s, v| s.horizon_s = v,
         range: limits::HORIZON_S,
@@ -725,15 +734,10 @@ fn every_spec_number_is_bounded_and_the_error_names_key_value_and_range() {
     {
         // Each end: the value on it (or just inside an open end) passes, the next
         // float beyond it fails.
+        let integer = matches!(key, "substeps" | "action_repeat");
         let (hi_in, hi_out) = match max {
-            Some(m) => (
-                m,
-                if key == "substeps" {
-                    m + 1.0
-                } else {
-                    m.next_up()
-                },
-            ),
+            Some(m) if integer => (m, m + 1.0),
+            Some(m) => (m, m.next_up()),
             None => (range.max.next_down(), range.max),
         };
         check(key, set, range, hi_in, true);
@@ -744,7 +748,7 @@ fn every_spec_number_is_bounded_and_the_error_names_key_value_and_range() {
         } else {
             check(key, set, range, range.min, false);
         }
-        if key != "substeps" {
+        if !integer {
             check(key, set, range, f64::NAN, false);
         }
     }
@@ -845,5 +849,69 @@ fn at_the_largest_dt_the_plant_still_flies() {
                 }
             }
         }
+    }
+}
+
+#[test]
+fn action_repeat_defaults_to_one_and_the_horizon_holds_a_decision() {
+    for spec in EnvSpec::builtin_all() {
+        assert_eq!(spec.action_repeat, 1, "{}", spec.id);
+        assert_eq!(spec.decision_interval_s(), spec.dt_s);
+    }
+    let s = EnvSpec::from_toml_str(&PAPER.replacen(
+        "substeps = 1",
+        "substeps = 1\naction_repeat = 4",
+        1,
+    ))
+    .unwrap();
+    assert_eq!(s.action_repeat, 4);
+    assert_eq!(s.decision_interval_s(), 0.04);
+    // It does not change the control interval or the episode's count of them.
+    assert_eq!((s.dt_s, s.max_episode_steps()), (0.01, 3000));
+    assert_eq!(EnvSpec::from_toml_str(&s.to_toml_string()).unwrap(), s);
+    let o = EnvSpec::default()
+        .with_overrides_json(r#"{"action_repeat": 10}"#)
+        .unwrap();
+    assert_eq!(o.decision_interval_s(), 0.1);
+
+    let one_decision = EnvSpec {
+        action_repeat: 100,
+        horizon_s: 1.0,
+        ..EnvSpec::default()
+    };
+    one_decision.validate().unwrap();
+    let e = EnvSpec {
+        horizon_s: 0.99,
+        ..one_decision
+    }
+    .validate()
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            SpecError::HorizonTooShort {
+                action_repeat: 100,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "horizon_s = 0.99: shorter than one decision (action_repeat * dt_s = 100 * 0.01 = 1 s)"
+    );
+    for (overrides, message) in [
+        (
+            r#"{"action_repeat": 0}"#,
+            "action_repeat = 0: must be in [1, 1000]",
+        ),
+        (r#"{"action_repeat": -1}"#, "action_repeat"),
+        (r#"{"action_repeat": 1.5}"#, "action_repeat"),
+    ] {
+        let e = EnvSpec::default()
+            .with_overrides_json(overrides)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(message), "{overrides}: {e}");
     }
 }
