@@ -7,6 +7,10 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+/// True airspeed at Mach 0.85, 30,000 ft (ISA: a = 303.2 m/s), the flight condition
+/// the coefficients below were linearised at.
+pub const AIRSPEED_M_S: f64 = 257.7;
+
 pub const ALPHA: usize = 0;
 pub const THETA: usize = 1;
 pub const PITCH_RATE: usize = 2;

@@ -44,8 +44,7 @@ macro_rules! by_kind {
 }
 pub(crate) use by_kind;
 
-/// True airspeed at Mach 0.85, 30,000 ft (ISA: a = 303.2 m/s).
-pub const AIRSPEED_M_S: f64 = 257.7;
+pub use crate::model::AIRSPEED_M_S;
 
 pub type PlantState = Vector4<f64>;
 

@@ -8,8 +8,7 @@
 
 use crate::cost::cost_rate;
 use crate::elevator::Lag;
-use crate::model::Model;
-use crate::plant::AIRSPEED_M_S;
+use crate::model::{Model, AIRSPEED_M_S};
 
 /// `[alpha, theta, pitch_rate, elevator]`.
 pub(crate) type Z = [f64; 4];
