@@ -2,6 +2,8 @@
 //! LTO-optimised on its own in release, so one binary keeps `cargo test --release`
 //! quick to build).
 
+// The f8-protocol binary is built only with the cli feature.
+#[cfg(feature = "cli")]
 mod cli;
 mod dynamics;
 mod lqr;
