@@ -57,7 +57,7 @@ impl Criterion {
         Criterion::ALL
             .into_iter()
             .find(|c| c.name() == name)
-            .ok_or_else(|| EnvelopeError::UnknownCriterion(crate::env::error::cut(name)))
+            .ok_or_else(|| EnvelopeError::UnknownCriterion(crate::spec::cut(name).into_owned()))
     }
 }
 

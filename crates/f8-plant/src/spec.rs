@@ -2,8 +2,8 @@
 //! Gymnasium env and the trainer. Unknown keys are rejected and every bad value is
 //! named in the error.
 
-use std::fmt;
 use std::path::Path;
+use std::sync::Arc;
 
 use nalgebra::Vector3;
 use rand::Rng;
@@ -12,6 +12,10 @@ use serde::{Deserialize, Serialize};
 use crate::elevator::{Actuator, Elevator};
 use crate::model::Model;
 use crate::plant::{Plant, PlantState};
+
+mod error;
+pub mod limits;
+pub use error::{cut, Interval, SpecError, QUOTE_MAX_CHARS};
 
 /// The specs shipped with the crate (and so inside the Python wheel).
 pub const BUILTIN_SPEC_SOURCES: [(&str, &str); 3] = [
@@ -25,17 +29,6 @@ pub const BUILTIN_SPEC_SOURCES: [(&str, &str); 3] = [
         include_str!("../../../envs/F8StallLag-v0.toml"),
     ),
 ];
-
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct SpecError(pub String);
-
-impl fmt::Display for SpecError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for SpecError {}
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -146,7 +139,10 @@ pub struct EnvSpec {
     pub dt_s: f64,
     #[serde(default = "default_substeps")]
     pub substeps: u32,
-    /// Control intervals of `dt_s` one env step holds the agent's command over.
+    /// Control intervals over which one env step holds the agent's command: the agent
+    /// decides every [`EnvSpec::decision_interval_s`]. The protocol flies its
+    /// controllers through the env, so they decide at this interval too; the trainer
+    /// decides every `dt_s`.
     #[serde(default = "default_action_repeat")]
     pub action_repeat: u32,
     #[serde(default = "default_horizon")]
@@ -172,31 +168,31 @@ impl Default for EnvSpec {
     }
 }
 
-fn positive(key: &str, v: f64) -> Result<(), SpecError> {
-    if v.is_finite() && v > 0.0 {
+fn within(key: &'static str, value: f64, range: Interval) -> Result<(), SpecError> {
+    if range.contains(value) {
         Ok(())
     } else {
-        Err(SpecError(format!(
-            "{key} = {v}: must be a positive finite number"
-        )))
+        Err(SpecError::OutOfRange { key, value, range })
     }
 }
 
-fn range(key: &str, r: [f64; 2]) -> Result<(), SpecError> {
+fn range(key: &'static str, r: [f64; 2]) -> Result<(), SpecError> {
     if r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] {
         Ok(())
     } else {
-        Err(SpecError(format!(
-            "{key} = [{}, {}]: must be [low, high] with finite low <= high",
-            r[0], r[1]
-        )))
+        Err(SpecError::BadRange {
+            key,
+            low: r[0],
+            high: r[1],
+        })
     }
 }
 
 impl EnvSpec {
     pub fn from_toml_str(text: &str) -> Result<EnvSpec, SpecError> {
-        let spec: EnvSpec =
-            toml::from_str(text).map_err(|e| SpecError(format!("malformed env spec: {e}")))?;
+        let spec: EnvSpec = toml::from_str(text).map_err(|e| SpecError::Malformed {
+            detail: e.to_string(),
+        })?;
         spec.validate()?;
         Ok(spec)
     }
@@ -204,16 +200,22 @@ impl EnvSpec {
     /// A spec from its JSON form (`serde_json::to_string` of an `EnvSpec`), checked as
     /// a file is.
     pub fn from_json_str(text: &str) -> Result<EnvSpec, SpecError> {
-        let spec: EnvSpec = serde_json::from_str(text)
-            .map_err(|e| SpecError(format!("malformed env spec JSON: {e}")))?;
+        let spec: EnvSpec = serde_json::from_str(text).map_err(|e| SpecError::Malformed {
+            detail: format!("JSON: {e}"),
+        })?;
         spec.validate()?;
         Ok(spec)
     }
 
     pub fn from_path(path: &Path) -> Result<EnvSpec, SpecError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| SpecError(format!("cannot read env spec {}: {e}", path.display())))?;
-        EnvSpec::from_toml_str(&text).map_err(|e| SpecError(format!("{}: {}", path.display(), e.0)))
+        let text = std::fs::read_to_string(path).map_err(|e| SpecError::Read {
+            path: path.to_owned(),
+            source: Arc::new(e),
+        })?;
+        EnvSpec::from_toml_str(&text).map_err(|e| SpecError::InFile {
+            path: path.to_owned(),
+            source: Box::new(e),
+        })
     }
 
     pub fn to_toml_string(&self) -> String {
@@ -224,9 +226,12 @@ impl EnvSpec {
         let (_, text) = BUILTIN_SPEC_SOURCES
             .iter()
             .find(|(name, _)| *name == id)
-            .ok_or_else(|| {
-                let ids: Vec<_> = BUILTIN_SPEC_SOURCES.iter().map(|(n, _)| *n).collect();
-                SpecError(format!("unknown env id {id:?}: built-in ids are {ids:?}"))
+            .ok_or_else(|| SpecError::UnknownId {
+                id: id.to_owned(),
+                known: BUILTIN_SPEC_SOURCES
+                    .iter()
+                    .map(|(n, _)| (*n).to_owned())
+                    .collect(),
             })?;
         EnvSpec::from_toml_str(text)
     }
@@ -246,11 +251,11 @@ impl EnvSpec {
     /// names the option at fault.
     pub fn with_overrides_json(&self, overrides: &str) -> Result<EnvSpec, SpecError> {
         let patch: serde_json::Value = serde_json::from_str(overrides)
-            .map_err(|e| SpecError(format!("malformed overrides: {e}")))?;
+            .map_err(|e| SpecError::malformed_overrides(overrides, &e))?;
         let serde_json::Value::Object(patch) = patch else {
-            return Err(SpecError(format!(
-                "overrides must be a JSON object, got {patch}"
-            )));
+            return Err(SpecError::NotAnObject {
+                got: patch.to_string(),
+            });
         };
         let base = serde_json::to_value(self).expect("a spec always serialises");
         let known: Vec<String> = base
@@ -275,22 +280,25 @@ impl EnvSpec {
         let mut merged = base.clone();
         for (key, value) in &patch {
             if !known.contains(key) {
-                return Err(SpecError(format!(
-                    "unknown option {key:?}: the options are {known:?}"
-                )));
+                return Err(SpecError::UnknownOption {
+                    key: key.clone(),
+                    known,
+                });
             }
             let mut alone = base.clone();
             apply(&mut alone, key, value);
             if let Err(e) = serde_json::from_value::<EnvSpec>(alone) {
-                return Err(SpecError(format!("option {key} = {value}: {e}")));
+                return Err(SpecError::BadOption {
+                    key: key.clone(),
+                    value: value.to_string(),
+                    detail: e.to_string(),
+                });
             }
             apply(&mut merged, key, value);
         }
-        let spec: EnvSpec = serde_json::from_value(merged).map_err(|e| {
-            SpecError(format!(
-                "bad options {}: {e}",
-                serde_json::Value::Object(patch)
-            ))
+        let spec: EnvSpec = serde_json::from_value(merged).map_err(|e| SpecError::BadOptions {
+            options: serde_json::Value::Object(patch).to_string(),
+            detail: e.to_string(),
         })?;
         spec.validate()?;
         Ok(spec)
@@ -298,55 +306,60 @@ impl EnvSpec {
 
     pub fn validate(&self) -> Result<(), SpecError> {
         if self.id.trim().is_empty() {
-            return Err(SpecError("id = \"\": must name the env".into()));
+            return Err(SpecError::EmptyId {
+                id: self.id.clone(),
+            });
         }
-        positive("dt_s", self.dt_s)?;
-        positive("horizon_s", self.horizon_s)?;
-        if self.substeps == 0 {
-            return Err(SpecError("substeps = 0: must be at least 1".into()));
+        within(
+            "action_repeat",
+            self.action_repeat.into(),
+            limits::ACTION_REPEAT,
+        )?;
+        // Before dt_s's own bound: a horizon shorter than one decision is the fault to
+        // name whatever dt_s was meant to be (`dt_s = 1, horizon_s = 0.5` reads as a
+        // horizon too short).
+        if self.dt_s > 0.0 && self.horizon_s > 0.0 && self.horizon_s < self.decision_interval_s() {
+            return Err(SpecError::HorizonTooShort {
+                horizon_s: self.horizon_s,
+                dt_s: self.dt_s,
+                action_repeat: self.action_repeat,
+            });
         }
-        if !(1..=1000).contains(&self.action_repeat) {
-            return Err(SpecError(format!(
-                "action_repeat = {}: must be an integer from 1 to 1000",
-                self.action_repeat
-            )));
+        within("dt_s", self.dt_s, limits::DT_S)?;
+        within("horizon_s", self.horizon_s, limits::HORIZON_S)?;
+        within("substeps", self.substeps.into(), limits::SUBSTEPS)?;
+        let steps = (self.horizon_s / self.dt_s).round();
+        if steps > limits::MAX_EPISODE_STEPS as f64 {
+            return Err(SpecError::TooManySteps {
+                horizon_s: self.horizon_s,
+                dt_s: self.dt_s,
+                steps,
+            });
         }
-        if self.horizon_s < self.dt_s {
-            return Err(SpecError(format!(
-                "horizon_s = {}: shorter than one control interval (dt_s = {})",
-                self.horizon_s, self.dt_s
-            )));
-        }
-        positive("elevator_limit_deg", self.elevator_limit_deg)?;
-        if self.elevator_limit_deg >= 90.0 {
-            return Err(SpecError(format!(
-                "elevator_limit_deg = {}: must be below 90",
-                self.elevator_limit_deg
-            )));
-        }
-        if !(self.divergence_penalty.is_finite() && self.divergence_penalty >= 0.0) {
-            return Err(SpecError(format!(
-                "divergence_penalty = {}: must be a finite number >= 0",
-                self.divergence_penalty
-            )));
-        }
+        within(
+            "elevator_limit_deg",
+            self.elevator_limit_deg,
+            limits::ELEVATOR_LIMIT_DEG,
+        )?;
+        within(
+            "divergence_penalty",
+            self.divergence_penalty,
+            limits::DIVERGENCE_PENALTY,
+        )?;
         if let Actuator::Lag {
             tau_s,
             rate_limit_deg_s,
         } = self.actuator
         {
-            positive("actuator.tau_s", tau_s)?;
+            within("actuator.tau_s", tau_s, limits::TAU_S)?;
             // RK4 on udot = (c - u) / tau keeps u between its start and the command
             // only for h <= 2.78 tau; beyond it the tail overshoots past the limit.
             let h = self.dt_s / self.substeps as f64;
             if tau_s < 0.5 * h {
-                return Err(SpecError(format!(
-                    "actuator.tau_s = {tau_s}: below half the integration step \
-                     (dt_s / substeps = {h}), where RK4 is unstable; raise substeps"
-                )));
+                return Err(SpecError::LagTooFast { tau_s, step_s: h });
             }
             if let Some(r) = rate_limit_deg_s {
-                positive("actuator.rate_limit_deg_s", r)?;
+                within("actuator.rate_limit_deg_s", r, limits::RATE_LIMIT_DEG_S)?;
             }
         }
         let s = &self.initial_state;
@@ -354,9 +367,21 @@ impl EnvSpec {
         range("initial_state.theta_deg", s.theta_deg)?;
         range("initial_state.pitch_rate_deg_s", s.pitch_rate_deg_s)?;
         let d = &self.divergence;
-        positive("divergence.alpha_deg", d.alpha_deg)?;
-        positive("divergence.theta_deg", d.theta_deg)?;
-        positive("divergence.pitch_rate_deg_s", d.pitch_rate_deg_s)?;
+        within(
+            "divergence.alpha_deg",
+            d.alpha_deg,
+            limits::DIVERGENCE_ANGLE_DEG,
+        )?;
+        within(
+            "divergence.theta_deg",
+            d.theta_deg,
+            limits::DIVERGENCE_ANGLE_DEG,
+        )?;
+        within(
+            "divergence.pitch_rate_deg_s",
+            d.pitch_rate_deg_s,
+            limits::DIVERGENCE_PITCH_RATE_DEG_S,
+        )?;
         for (key, r, bound) in [
             ("initial_state.alpha_deg", s.alpha_deg, d.alpha_deg),
             ("initial_state.theta_deg", s.theta_deg, d.theta_deg),
@@ -367,14 +392,24 @@ impl EnvSpec {
             ),
         ] {
             if r[0].abs() >= bound || r[1].abs() >= bound {
-                return Err(SpecError(format!(
-                    "{key} = [{}, {}]: reaches the divergence bound {bound}",
-                    r[0], r[1]
-                )));
+                return Err(SpecError::ReachesDivergence {
+                    key,
+                    low: r[0],
+                    high: r[1],
+                    bound,
+                });
             }
         }
-        positive("recovery.tolerance_deg", self.recovery.tolerance_deg)?;
-        positive("recovery.band_deg", self.recovery.band_deg)?;
+        within(
+            "recovery.tolerance_deg",
+            self.recovery.tolerance_deg,
+            limits::RECOVERY_DEG,
+        )?;
+        within(
+            "recovery.band_deg",
+            self.recovery.band_deg,
+            limits::RECOVERY_DEG,
+        )?;
         Ok(())
     }
 
@@ -394,7 +429,14 @@ impl EnvSpec {
         }
     }
 
-    /// Control intervals in the horizon.
+    /// How long one env step holds the agent's command, s: `action_repeat` control
+    /// intervals.
+    pub fn decision_interval_s(&self) -> f64 {
+        f64::from(self.action_repeat) * self.dt_s
+    }
+
+    /// Control intervals in the horizon (at most [`limits::MAX_EPISODE_STEPS`] in a
+    /// valid spec).
     pub fn max_episode_steps(&self) -> usize {
         (self.horizon_s / self.dt_s).round() as usize
     }

@@ -34,7 +34,7 @@ fn describe(action: &Bound<'_, PyAny>) -> String {
         .repr()
         .map(|r| r.to_string())
         .unwrap_or_else(|_| "<unprintable>".into());
-    f8_plant::env::error::cut(&repr)
+    f8_plant::spec::cut(&repr).into_owned()
 }
 
 /// `np.require(action, float64, "CA")`: an aligned, C-contiguous float64 array of

@@ -14,7 +14,7 @@ use pyo3::types::PyTuple;
 enum Kind {
     Law(&'static str),
     /// The policy file's JSON text.
-    AdaptiveCritic(Arc<String>),
+    AdaptiveCritic(Arc<str>),
 }
 
 #[pyclass(module = "f8stall._native", frozen)]
@@ -39,7 +39,7 @@ impl NativeController {
 
     /// The adaptive critic's policy, rebuilt from `json` when unpickled.
     pub fn adaptive_critic(policy: ac_train::Policy) -> NativeController {
-        let json = Arc::new(policy.file().to_json());
+        let json: Arc<str> = policy.file().to_json().into();
         NativeController {
             inner: Arc::new(policy),
             kind: Kind::AdaptiveCritic(json),
@@ -128,7 +128,7 @@ impl NativeController {
             }
             Kind::AdaptiveCritic(json) => (
                 ty.getattr("from_policy_json")?,
-                PyTuple::new(py, [json.as_str()])?,
+                PyTuple::new(py, [&**json])?,
             ),
         })
     }

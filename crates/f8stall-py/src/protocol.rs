@@ -31,7 +31,7 @@ impl<'py> PyPolicy<'py> {
             return Err(pyo3::exceptions::PyTypeError::new_err(format!(
                 "policy {} has no predict(observation, state=None, episode_start=None, \
                  deterministic=True): give an SB3 model, an f8stall policy or an object with one",
-                f8_plant::env::error::cut(&policy.repr()?.to_string())
+                f8_plant::spec::cut(&policy.repr()?.to_string())
             )));
         }
         let py = policy.py();

@@ -31,7 +31,7 @@ fn autoreset_from(name: &str) -> PyResult<Autoreset> {
         "Disabled" => Ok(Autoreset::Disabled),
         other => Err(PyValueError::new_err(format!(
             "autoreset mode {:?}: expected \"NextStep\", \"SameStep\" or \"Disabled\" (gymnasium.vector.AutoresetMode)",
-            f8_plant::env::error::cut(other)
+            f8_plant::spec::cut(other)
         ))),
     }
 }

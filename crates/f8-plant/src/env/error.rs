@@ -67,12 +67,3 @@ pub enum StateError {
         pitch_rate_deg_s: f64,
     },
 }
-
-/// At most about 80 characters of `s`, so that an error never echoes a huge input.
-pub fn cut(s: &str) -> String {
-    const MAX: usize = 80;
-    match s.char_indices().nth(MAX) {
-        None => s.to_string(),
-        Some((end, _)) => format!("{}... ({} bytes in all)", &s[..end], s.len()),
-    }
-}

@@ -15,17 +15,21 @@ use f8_plant::{
 use proptest::prelude::*;
 
 fn spec_with(model: Model, lag: bool, dt_s: f64, action_repeat: u32, horizon_s: f64) -> EnvSpec {
-    let mut spec = EnvSpec::default();
-    spec.model = model;
-    spec.dt_s = dt_s;
-    spec.action_repeat = action_repeat;
-    spec.horizon_s = horizon_s;
-    if lag {
-        spec.actuator = Actuator::Lag {
-            tau_s: 0.05,
-            rate_limit_deg_s: Some(60.0),
-        };
-    }
+    let spec = EnvSpec {
+        model,
+        dt_s,
+        action_repeat,
+        horizon_s,
+        actuator: if lag {
+            Actuator::Lag {
+                tau_s: 0.05,
+                rate_limit_deg_s: Some(60.0),
+            }
+        } else {
+            Actuator::Ideal
+        },
+        ..EnvSpec::default()
+    };
     spec.validate().expect("a valid spec");
     spec
 }
@@ -118,7 +122,7 @@ fn a_departure_within_a_repeated_step_ends_it_there() {
         t = env.step(-1.0).unwrap();
     }
     let m = env.metrics().unwrap();
-    assert!(m.diverged && m.steps % 50 != 0, "{m:?}");
+    assert!(m.diverged && !m.steps.is_multiple_of(50), "{m:?}");
     assert!(t.reward < -spec.divergence_penalty);
 }
 
