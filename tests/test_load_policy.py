@@ -89,3 +89,18 @@ def test_truncated_and_mismatched_files_fail_clearly(policy_path, tmp_path):
     wrong.write_text(json.dumps(data))
     with pytest.raises(ValueError, match="999"):
         f8stall.load_policy(wrong)
+
+
+@pytest.mark.slow
+def test_the_adaptive_critic_pickles_and_flies_the_same(policy_path):
+    import pickle
+
+    policy = f8stall.load_policy(policy_path)
+    back = pickle.loads(pickle.dumps(policy))
+    assert back.env_id == policy.env_id
+    obs = np.array([[0.5, 0.02, -0.1], [0.1, 0.0, 0.0]], dtype=np.float32)
+    np.testing.assert_array_equal(back.predict(obs)[0], policy.predict(obs)[0])
+    # repr: NaN (no recovery time) equals itself there.
+    assert repr(f8stall.run_protocol(back, alpha0_deg=37.0)) == repr(
+        f8stall.run_protocol(policy, alpha0_deg=37.0)
+    )

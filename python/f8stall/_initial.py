@@ -40,7 +40,12 @@ def state_from_options(spec: Spec, options: Mapping[str, Any]) -> list[float] | 
         alpha0 = options["alpha0_deg"]
         if isinstance(alpha0, bool) or not isinstance(alpha0, (int, float, np.number)):
             raise ValueError(f"reset option alpha0_deg={alpha0!r}: must be a number (deg)")
-        alpha0 = float(alpha0)
+        try:
+            alpha0 = float(alpha0)
+        except OverflowError:
+            raise ValueError(
+                f"reset option alpha0_deg={alpha0!r:.40}: too large for a float"
+            ) from None
         if not math.isfinite(alpha0):
             raise ValueError(f"reset option alpha0_deg={alpha0!r}: must be finite")
         bound = math.degrees(spec.divergence_bounds_rad[0])
