@@ -91,11 +91,11 @@ impl Recorder {
     }
 
     pub fn steps(&self) -> usize {
-        self.tally.steps
+        self.tally.steps as usize
     }
 
     pub fn diverged(&self) -> bool {
-        self.tally.diverged
+        self.tally.diverged != 0.0
     }
 
     pub fn finish(&self) -> Metrics {

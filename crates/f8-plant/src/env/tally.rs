@@ -21,21 +21,34 @@ pub struct TallyRules {
 }
 
 /// Running sums of one episode (the plant state they end in is kept by the caller).
+/// Counts and the flag are f64 (exact to 2^53): every lane of the vector env's pass is
+/// then a double, and the pass vectorises.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Tally {
     /// Control intervals flown.
-    pub steps: usize,
+    pub steps: f64,
     pub cost: f64,
     pub altitude_m: f64,
     pub min_altitude_m: f64,
     pub peak_alpha_rad: f64,
-    pub steps_above_stall: usize,
-    pub steps_at_limit: usize,
+    pub steps_above_stall: f64,
+    pub steps_at_limit: f64,
     pub peak_elevator_rad: f64,
     /// k + 1 for the last sample k outside the band (0 = the initial state), 0 when
     /// every sample so far was inside.
-    pub outside_until: usize,
-    pub diverged: bool,
+    pub outside_until: f64,
+    /// 1 once the state has left the divergence bounds, else 0.
+    pub diverged: f64,
+}
+
+/// 1 or 0.
+#[inline(always)]
+pub(crate) fn one_if(b: bool) -> f64 {
+    if b {
+        1.0
+    } else {
+        0.0
+    }
 }
 
 /// Some component past `bound`, or not a number; the elevator counts with
@@ -65,17 +78,17 @@ impl TallyRules {
     #[inline(always)]
     pub fn start(&self, initial: &[f64; 4]) -> Tally {
         Tally {
-            steps: 0,
+            steps: 0.0,
             cost: 0.0,
             altitude_m: 0.0,
             min_altitude_m: 0.0,
             peak_alpha_rad: initial[0],
-            steps_above_stall: 0,
-            steps_at_limit: 0,
+            steps_above_stall: 0.0,
+            steps_at_limit: 0.0,
             peak_elevator_rad: 0.0,
             // The initial sample is judged on the aircraft's state alone.
-            outside_until: outside(initial, self.band_rad, false) as usize,
-            diverged: false,
+            outside_until: one_if(outside(initial, self.band_rad, false)),
+            diverged: 0.0,
         }
     }
 
@@ -94,7 +107,7 @@ impl TallyRules {
         altitude_change_m: f64,
         diverged: bool,
     ) -> Tally {
-        let steps = t.steps + 1;
+        let steps = t.steps + 1.0;
         let altitude_m = t.altitude_m + altitude_change_m;
         let e = applied_elevator_rad.abs();
         let out = outside(end, self.band_rad, self.full_state);
@@ -104,33 +117,35 @@ impl TallyRules {
             altitude_m,
             min_altitude_m: t.min_altitude_m.min(altitude_m),
             peak_alpha_rad: t.peak_alpha_rad.max(end[0]),
-            steps_above_stall: t.steps_above_stall + (start_alpha_rad > self.stall_rad) as usize,
-            steps_at_limit: t.steps_at_limit + (e >= self.at_limit_rad) as usize,
+            steps_above_stall: t.steps_above_stall + one_if(start_alpha_rad > self.stall_rad),
+            steps_at_limit: t.steps_at_limit + one_if(e >= self.at_limit_rad),
             peak_elevator_rad: t.peak_elevator_rad.max(e),
-            outside_until: if out { steps + 1 } else { t.outside_until },
-            diverged: t.diverged | diverged,
+            outside_until: if out { steps + 1.0 } else { t.outside_until },
+            diverged: if diverged { 1.0 } else { t.diverged },
         }
     }
 
     /// The metrics of an episode with tally `t` that ended (so far) at `last`.
     pub fn finish(&self, t: &Tally, last: &[f64; 4]) -> Metrics {
-        let recovered = !t.diverged && !outside(last, self.tolerance_rad, self.full_state);
-        let in_band = !t.diverged && !outside(last, self.band_rad, self.full_state);
-        let recovery_time_s = in_band.then_some(match t.outside_until {
-            0 => 0.0,
-            k => k as f64 * self.dt_s,
+        let diverged = t.diverged != 0.0;
+        let recovered = !diverged && !outside(last, self.tolerance_rad, self.full_state);
+        let in_band = !diverged && !outside(last, self.band_rad, self.full_state);
+        let recovery_time_s = in_band.then_some(if t.outside_until == 0.0 {
+            0.0
+        } else {
+            t.outside_until * self.dt_s
         });
         Metrics {
             recovered,
-            diverged: t.diverged,
+            diverged,
             cost: t.cost,
             recovery_time_s,
             peak_alpha_deg: t.peak_alpha_rad.to_degrees(),
-            time_above_stall_s: t.steps_above_stall as f64 * self.dt_s,
+            time_above_stall_s: t.steps_above_stall * self.dt_s,
             altitude_loss_m: -t.min_altitude_m,
             peak_elevator_deg: t.peak_elevator_rad.to_degrees(),
-            time_at_elevator_limit_s: t.steps_at_limit as f64 * self.dt_s,
-            steps: t.steps,
+            time_at_elevator_limit_s: t.steps_at_limit * self.dt_s,
+            steps: t.steps as usize,
             final_alpha_deg: last[0].to_degrees(),
         }
     }
@@ -140,16 +155,16 @@ impl TallyRules {
 /// pass over its sub-envs vectorises.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Tallies {
-    pub steps: Vec<usize>,
+    pub steps: Vec<f64>,
     pub cost: Vec<f64>,
     pub altitude_m: Vec<f64>,
     pub min_altitude_m: Vec<f64>,
     pub peak_alpha_rad: Vec<f64>,
-    pub steps_above_stall: Vec<usize>,
-    pub steps_at_limit: Vec<usize>,
+    pub steps_above_stall: Vec<f64>,
+    pub steps_at_limit: Vec<f64>,
     pub peak_elevator_rad: Vec<f64>,
-    pub outside_until: Vec<usize>,
-    pub diverged: Vec<bool>,
+    pub outside_until: Vec<f64>,
+    pub diverged: Vec<f64>,
 }
 
 impl Tallies {
@@ -168,6 +183,61 @@ impl Tallies {
         }
     }
 
+    /// Every field's first `m` values, as slices of one length: indexing them in a
+    /// loop to `m` needs no bounds checks, so the loop vectorises.
+    #[inline(always)]
+    pub fn slices(&mut self, m: usize) -> TallySlices<'_> {
+        TallySlices {
+            steps: &mut self.steps[..m],
+            cost: &mut self.cost[..m],
+            altitude_m: &mut self.altitude_m[..m],
+            min_altitude_m: &mut self.min_altitude_m[..m],
+            peak_alpha_rad: &mut self.peak_alpha_rad[..m],
+            steps_above_stall: &mut self.steps_above_stall[..m],
+            steps_at_limit: &mut self.steps_at_limit[..m],
+            peak_elevator_rad: &mut self.peak_elevator_rad[..m],
+            outside_until: &mut self.outside_until[..m],
+            diverged: &mut self.diverged[..m],
+        }
+    }
+
+    #[inline(always)]
+    pub fn get(&self, i: usize) -> Tally {
+        Tally {
+            steps: self.steps[i],
+            cost: self.cost[i],
+            altitude_m: self.altitude_m[i],
+            min_altitude_m: self.min_altitude_m[i],
+            peak_alpha_rad: self.peak_alpha_rad[i],
+            steps_above_stall: self.steps_above_stall[i],
+            steps_at_limit: self.steps_at_limit[i],
+            peak_elevator_rad: self.peak_elevator_rad[i],
+            outside_until: self.outside_until[i],
+            diverged: self.diverged[i],
+        }
+    }
+
+    #[inline(always)]
+    pub fn set(&mut self, i: usize, t: &Tally) {
+        self.slices(self.steps.len()).set(i, t);
+    }
+}
+
+/// `Tallies::slices`.
+pub struct TallySlices<'a> {
+    pub steps: &'a mut [f64],
+    pub cost: &'a mut [f64],
+    pub altitude_m: &'a mut [f64],
+    pub min_altitude_m: &'a mut [f64],
+    pub peak_alpha_rad: &'a mut [f64],
+    pub steps_above_stall: &'a mut [f64],
+    pub steps_at_limit: &'a mut [f64],
+    pub peak_elevator_rad: &'a mut [f64],
+    pub outside_until: &'a mut [f64],
+    pub diverged: &'a mut [f64],
+}
+
+impl TallySlices<'_> {
     #[inline(always)]
     pub fn get(&self, i: usize) -> Tally {
         Tally {
@@ -198,7 +268,8 @@ impl Tallies {
         self.diverged[i] = t.diverged;
     }
 
-    /// `a` where `keep`, else `b`, field by field (a select the compiler vectorises).
+    /// `t` where `keep`, the old tally elsewhere (a select per field, which the
+    /// compiler vectorises).
     #[inline(always)]
     pub fn set_if(&mut self, i: usize, keep: bool, t: &Tally) {
         let old = self.get(i);

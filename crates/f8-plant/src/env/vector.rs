@@ -17,7 +17,7 @@ use crate::batch::{Batch, BatchOutputs};
 use crate::env::error::{EnvError, MAX_ENVS};
 use crate::env::pool;
 use crate::env::rules::{flat, Autoreset, Rules};
-use crate::env::tally::Tallies;
+use crate::env::tally::{one_if, Tallies, Tally};
 use crate::isa::avx2_dispatched;
 use crate::plant::PlantState;
 use crate::protocol::Metrics;
@@ -67,14 +67,15 @@ struct Chunk {
     start_alpha: Vec<f64>,
     quad: BatchOutputs,
     tallies: Tallies,
-    decisions: Vec<usize>,
+    /// Env steps of the episode (f64, exact: every lane of the passes a double).
+    decisions: Vec<f64>,
     returns: Vec<f64>,
-    /// Flies this step (false: it resets now, or waits for a reset).
-    live: Vec<bool>,
-    /// Still flying within this step's intervals.
-    flying: Vec<bool>,
-    /// Departed in this step.
-    departed: Vec<bool>,
+    /// 1: flies this step (0: it resets now, or waits for a reset).
+    live: Vec<f64>,
+    /// 1: still flying within this step's intervals.
+    flying: Vec<f64>,
+    /// 1: departed in this step.
+    departed: Vec<f64>,
     /// The episode ended: it resets at the next step (NEXT_STEP) or waits (DISABLED).
     ended: Vec<bool>,
     /// Never reset yet.
@@ -144,11 +145,11 @@ impl Chunk {
                 altitude_change_m: vec![0.0; m],
             },
             tallies: Tallies::new(m, &rules.tally.start(&flat(&zero))),
-            decisions: vec![0; m],
+            decisions: vec![0.0; m],
             returns: vec![0.0; m],
-            live: vec![false; m],
-            flying: vec![false; m],
-            departed: vec![false; m],
+            live: vec![0.0; m],
+            flying: vec![0.0; m],
+            departed: vec![0.0; m],
             ended: vec![true; m],
             fresh: vec![true; m],
             queues: vec![VecDeque::new(); m],
@@ -163,7 +164,7 @@ impl Chunk {
     fn reset_to(&mut self, rules: &Rules, j: usize, state: &PlantState) {
         self.batch.set(j, state);
         self.tallies.set(j, &rules.tally.start(&flat(state)));
-        self.decisions[j] = 0;
+        self.decisions[j] = 0.0;
         self.returns[j] = 0.0;
         self.ended[j] = false;
         self.fresh[j] = false;
@@ -195,15 +196,90 @@ impl Chunk {
     }
 
     avx2_dispatched! {
-        /// Tallies one control interval of every sub-env still flying; returns how many
-        /// stopped flying in it.
-        pub fn tally_interval(&mut self, rules: &Rules, first: bool, reward: &mut [f64]) -> usize
+        /// Tallies one control interval of every sub-env still flying (those that stop
+        /// flying in it get 0 in `flying`).
+        pub fn tally_interval(&mut self, rules: &Rules, first: bool, reward: &mut [f64])
             = tally_interval_kernel, tally_interval_avx2;
     }
 
-    /// Branch-free over the sub-envs, so that it vectorises like the plant kernel.
     #[inline(always)]
-    fn tally_interval_kernel(&mut self, rules: &Rules, first: bool, reward: &mut [f64]) -> usize {
+    fn tally_interval_kernel(&mut self, rules: &Rules, first: bool, reward: &mut [f64]) {
+        let m = self.len();
+        let b = &self.batch;
+        let t = self.tallies.slices(m);
+        tally_pass(
+            rules,
+            first,
+            &b.alpha[..m],
+            &b.theta[..m],
+            &b.pitch_rate[..m],
+            &b.elevator[..m],
+            &self.quad.cost[..m],
+            &self.quad.altitude_change_m[..m],
+            &self.commands[..m],
+            &self.start_alpha[..m],
+            &mut self.flying[..m],
+            &mut self.departed[..m],
+            &mut reward[..m],
+            t.steps,
+            t.cost,
+            t.altitude_m,
+            t.min_altitude_m,
+            t.peak_alpha_rad,
+            t.steps_above_stall,
+            t.steps_at_limit,
+            t.peak_elevator_rad,
+            t.outside_until,
+            t.diverged,
+        );
+    }
+
+    avx2_dispatched! {
+        /// Who flies this step (1 in `live` and `flying`); returns how many do not.
+        pub fn start_step(&mut self, reward: &mut [f64]) -> usize
+            = start_step_kernel, start_step_avx2;
+    }
+
+    #[inline(always)]
+    fn start_step_kernel(&mut self, reward: &mut [f64]) -> usize {
+        let m = self.len();
+        let (ended, live, flying) = (&self.ended[..m], &mut self.live[..m], &mut self.flying[..m]);
+        let (departed, reward) = (&mut self.departed[..m], &mut reward[..m]);
+        let mut idle = 0usize;
+        for j in 0..m {
+            let l = one_if(!ended[j]);
+            live[j] = l;
+            flying[j] = l;
+            departed[j] = 0.0;
+            reward[j] = 0.0;
+            idle += ended[j] as usize;
+        }
+        idle
+    }
+
+    avx2_dispatched! {
+        /// The step's outputs of every sub-env.
+        pub fn finish_step(&mut self, rules: &Rules, max_decisions: f64, out: &mut Out<'_>)
+            = finish_step_kernel, finish_step_avx2;
+    }
+
+    #[inline(always)]
+    fn finish_step_kernel(&mut self, rules: &Rules, max_decisions: f64, out: &mut Out<'_>) {
+        match rules.obs_dim {
+            3 => self.finish_step_dim::<3>(rules, max_decisions, out),
+            _ => self.finish_step_dim::<4>(rules, max_decisions, out),
+        }
+    }
+
+    /// Branch-free over the sub-envs; `D` the observation's width, so that its
+    /// rows are fixed-size writes.
+    #[inline(always)]
+    fn finish_step_dim<const D: usize>(
+        &mut self,
+        rules: &Rules,
+        max_decisions: f64,
+        out: &mut Out<'_>,
+    ) {
         let m = self.len();
         let b = &self.batch;
         let (alpha, theta, q, elev) = (
@@ -212,31 +288,42 @@ impl Chunk {
             &b.pitch_rate[..m],
             &b.elevator[..m],
         );
-        let (cost, dh) = (&self.quad.cost[..m], &self.quad.altitude_change_m[..m]);
-        let (commands, start_alpha) = (&self.commands[..m], &self.start_alpha[..m]);
-        let (flying, departed) = (&mut self.flying[..m], &mut self.departed[..m]);
-        let reward = &mut reward[..m];
-        let mut stopped = 0usize;
+        let (live, departed, commands) =
+            (&self.live[..m], &self.departed[..m], &self.commands[..m]);
+        let (decisions, returns) = (&mut self.decisions[..m], &mut self.returns[..m]);
+        let (steps, altitude) = (&self.tallies.steps[..m], &self.tallies.altitude_m[..m]);
+        let (reward, terminated, truncated) = (
+            &out.reward[..m],
+            &mut out.terminated[..m],
+            &mut out.truncated[..m],
+        );
+        let (stepped_out, elevator_deg, altitude_m) = (
+            &mut out.stepped[..m],
+            &mut out.elevator_deg[..m],
+            &mut out.altitude_m[..m],
+        );
+        let obs = &mut out.obs[..m * D];
+        let horizon = rules.horizon_intervals as f64;
         for j in 0..m {
-            let f = flying[j];
+            let stepped = live[j] != 0.0;
+            decisions[j] += live[j];
             let s = [alpha[j], theta[j], q[j], elev[j]];
-            let applied = rules.applied(commands[j], s[3]);
-            let diverged = rules.diverged(&s);
-            let t = self.tallies.get(j);
-            let next =
-                rules
-                    .tally
-                    .record(&t, start_alpha[j], applied, &s, cost[j], dh[j], diverged);
-            self.tallies.set_if(j, f, &next);
-            let pay = rules.reward(cost[j], diverged);
-            let sum = if first { pay } else { reward[j] + pay };
-            reward[j] = if f { sum } else { reward[j] };
-            departed[j] |= f & diverged;
-            let stop = f & (diverged | (next.steps >= rules.horizon_intervals));
-            flying[j] = f & !stop;
-            stopped += stop as usize;
+            returns[j] = if stepped {
+                returns[j] + reward[j]
+            } else {
+                returns[j]
+            };
+            let dep = departed[j] != 0.0;
+            let at_end = (steps[j] >= horizon) | (decisions[j] >= max_decisions);
+            let trunc = stepped & !dep & at_end;
+            terminated[j] = dep;
+            truncated[j] = trunc;
+            stepped_out[j] = stepped;
+            rules.observe(&s, &mut obs[j * D..(j + 1) * D]);
+            let applied_deg = rules.applied(commands[j], s[3]).to_degrees();
+            elevator_deg[j] = if stepped { applied_deg } else { 0.0 };
+            altitude_m[j] = if stepped { altitude[j] } else { 0.0 };
         }
-        stopped
     }
 
     /// One env step of every sub-env of the chunk; `offset` is the index of its first.
@@ -247,7 +334,7 @@ impl Chunk {
         max_decisions: usize,
         autoreset: Autoreset,
         offset: usize,
-        out: Out<'_>,
+        mut out: Out<'_>,
     ) -> ChunkEnds {
         let m = self.len();
         let d = rules.obs_dim;
@@ -255,71 +342,42 @@ impl Chunk {
         // Who flies: the kernel steps every plant, so those that do not (resetting,
         // waiting, or stopped within the step) get their state back afterwards.
         let mut held: Vec<(usize, PlantState)> = Vec::new();
-        for j in 0..m {
-            let live = !self.ended[j];
-            self.live[j] = live;
-            self.flying[j] = live;
-            self.departed[j] = false;
-            out.reward[j] = 0.0;
-            if !live {
-                held.push((j, self.batch.get(j)));
+        if self.start_step(out.reward) > 0 {
+            for j in 0..m {
+                if self.live[j] == 0.0 {
+                    held.push((j, self.batch.get(j)));
+                }
             }
         }
         for r in 0..rules.action_repeat {
             self.start_alpha.copy_from_slice(&self.batch.alpha);
             self.batch
                 .step_with_quadratures(&self.commands, &mut self.quad);
-            let stopped = self.tally_interval(rules, r == 0, out.reward);
+            self.tally_interval(rules, r == 0, out.reward);
             if r + 1 == rules.action_repeat {
                 break;
             }
-            if stopped > 0 {
-                for j in 0..m {
-                    let stopped_now = self.live[j] & !self.flying[j];
-                    if stopped_now && !held.iter().any(|&(h, _)| h == j) {
-                        held.push((j, self.batch.get(j)));
-                    }
+            for j in 0..m {
+                let stopped_now = self.live[j] != 0.0 && self.flying[j] == 0.0;
+                if stopped_now && !held.iter().any(|&(h, _)| h == j) {
+                    held.push((j, self.batch.get(j)));
                 }
             }
-            if !self.flying.iter().any(|&f| f) {
+            if !self.flying.iter().any(|&f| f != 0.0) {
                 break;
             }
         }
         for (j, state) in &held {
             self.batch.set(*j, state);
         }
-        let mut ends = 0usize;
-        for j in 0..m {
-            let stepped = self.live[j];
-            self.decisions[j] += stepped as usize;
-            let s = flat(&self.batch.get(j));
-            self.returns[j] = if stepped {
-                self.returns[j] + out.reward[j]
-            } else {
-                self.returns[j]
-            };
-            let departed = self.departed[j];
-            let at_end = (self.tallies.steps[j] >= rules.horizon_intervals)
-                | (self.decisions[j] >= max_decisions);
-            let truncated = stepped & !departed & at_end;
-            out.terminated[j] = departed;
-            out.truncated[j] = truncated;
-            out.stepped[j] = stepped;
-            rules.observe(&s, &mut out.obs[j * d..(j + 1) * d]);
-            out.elevator_deg[j] = if stepped {
-                rules.applied(self.commands[j], s[3]).to_degrees()
-            } else {
-                0.0
-            };
-            out.altitude_m[j] = if stepped {
-                self.tallies.altitude_m[j]
-            } else {
-                0.0
-            };
-            ends += (departed | truncated) as usize;
-        }
+        self.finish_step(rules, max_decisions as f64, &mut out);
+        let ends = out
+            .terminated
+            .iter()
+            .zip(out.truncated.iter())
+            .any(|(&a, &b)| a | b);
         let mut result = ChunkEnds::default();
-        if ends > 0 {
+        if ends {
             for j in 0..m {
                 if !(out.terminated[j] | out.truncated[j]) {
                     continue;
@@ -331,7 +389,7 @@ impl Chunk {
                     index: offset + j,
                     metrics: rules.tally.finish(&self.tallies.get(j), &s),
                     episode_return: self.returns[j],
-                    steps: self.decisions[j],
+                    steps: self.decisions[j] as usize,
                     final_observation,
                 });
                 if autoreset == Autoreset::SameStep {
@@ -346,7 +404,7 @@ impl Chunk {
         }
         if autoreset == Autoreset::NextStep {
             for &(j, _) in &held {
-                if self.live[j] {
+                if self.live[j] != 0.0 {
                     continue;
                 }
                 if self.reset_from_queue(rules, j) {
@@ -357,6 +415,90 @@ impl Chunk {
         }
         result.hungry.sort_unstable();
         result
+    }
+}
+
+/// One control interval's tally of every sub-env still flying, branch-free. Every
+/// array is its own argument: the compiler then knows that none aliases another and
+/// vectorises the loop (through struct fields it would have to check at run time).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn tally_pass(
+    rules: &Rules,
+    first: bool,
+    alpha: &[f64],
+    theta: &[f64],
+    q: &[f64],
+    elev: &[f64],
+    cost: &[f64],
+    dh: &[f64],
+    commands: &[f64],
+    start_alpha: &[f64],
+    flying: &mut [f64],
+    departed: &mut [f64],
+    reward: &mut [f64],
+    steps: &mut [f64],
+    total_cost: &mut [f64],
+    altitude_m: &mut [f64],
+    min_altitude_m: &mut [f64],
+    peak_alpha_rad: &mut [f64],
+    steps_above_stall: &mut [f64],
+    steps_at_limit: &mut [f64],
+    peak_elevator_rad: &mut [f64],
+    outside_until: &mut [f64],
+    diverged_once: &mut [f64],
+) {
+    let m = alpha.len();
+    let horizon = rules.horizon_intervals as f64;
+    let (theta, q, elev, cost, dh) = (&theta[..m], &q[..m], &elev[..m], &cost[..m], &dh[..m]);
+    let (commands, start_alpha) = (&commands[..m], &start_alpha[..m]);
+    let (flying, departed, reward) = (&mut flying[..m], &mut departed[..m], &mut reward[..m]);
+    let (steps, total_cost, altitude_m) =
+        (&mut steps[..m], &mut total_cost[..m], &mut altitude_m[..m]);
+    let (min_altitude_m, peak_alpha_rad) = (&mut min_altitude_m[..m], &mut peak_alpha_rad[..m]);
+    let (steps_above_stall, steps_at_limit) =
+        (&mut steps_above_stall[..m], &mut steps_at_limit[..m]);
+    let (peak_elevator_rad, outside_until) = (&mut peak_elevator_rad[..m], &mut outside_until[..m]);
+    let diverged_once = &mut diverged_once[..m];
+    // No count of those that stop here: a floating-point sum is a reduction the
+    // compiler may not reorder, so it would keep the loop scalar.
+    for j in 0..m {
+        let f = flying[j] != 0.0;
+        let s = [alpha[j], theta[j], q[j], elev[j]];
+        let applied = rules.applied(commands[j], s[3]);
+        let diverged = rules.diverged(&s);
+        let t = Tally {
+            steps: steps[j],
+            cost: total_cost[j],
+            altitude_m: altitude_m[j],
+            min_altitude_m: min_altitude_m[j],
+            peak_alpha_rad: peak_alpha_rad[j],
+            steps_above_stall: steps_above_stall[j],
+            steps_at_limit: steps_at_limit[j],
+            peak_elevator_rad: peak_elevator_rad[j],
+            outside_until: outside_until[j],
+            diverged: diverged_once[j],
+        };
+        let n = rules
+            .tally
+            .record(&t, start_alpha[j], applied, &s, cost[j], dh[j], diverged);
+        let pick = |new: f64, old: f64| if f { new } else { old };
+        steps[j] = pick(n.steps, t.steps);
+        total_cost[j] = pick(n.cost, t.cost);
+        altitude_m[j] = pick(n.altitude_m, t.altitude_m);
+        min_altitude_m[j] = pick(n.min_altitude_m, t.min_altitude_m);
+        peak_alpha_rad[j] = pick(n.peak_alpha_rad, t.peak_alpha_rad);
+        steps_above_stall[j] = pick(n.steps_above_stall, t.steps_above_stall);
+        steps_at_limit[j] = pick(n.steps_at_limit, t.steps_at_limit);
+        peak_elevator_rad[j] = pick(n.peak_elevator_rad, t.peak_elevator_rad);
+        outside_until[j] = pick(n.outside_until, t.outside_until);
+        diverged_once[j] = pick(n.diverged, t.diverged);
+        let pay = rules.reward(cost[j], diverged);
+        let sum = if first { pay } else { reward[j] + pay };
+        reward[j] = pick(sum, reward[j]);
+        departed[j] = if f & diverged { 1.0 } else { departed[j] };
+        let stop = f & (diverged | (n.steps >= horizon));
+        flying[j] = if stop { 0.0 } else { flying[j] };
     }
 }
 
