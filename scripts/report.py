@@ -283,8 +283,6 @@ def fly_batch(policy: Any, alpha0_deg: list[float], history: bool = False) -> li
                 traces[i].append((s[0], s[1], s[2], info["elevator_deg"][i]))
         for i in np.flatnonzero((terminated | truncated) & ~done):
             m = {k: _py(info[k][i]) for k in info if not k.startswith("_") and info["_" + k][i]}
-            if isinstance(m.get("recovery_time_s"), float) and math.isnan(m["recovery_time_s"]):
-                m["recovery_time_s"] = None
             results[i] = m
             done[i] = True
             if history:
@@ -314,6 +312,19 @@ def _py(v: Any) -> Any:
 
 
 def fly(controller: Controller, alpha0_deg: list[float], history: bool) -> list[dict]:
+    """The protocol's metrics from each alpha0 (None where there are none), a missing
+    recovery time as None (the tables' "-", JSON's null)."""
+    return [
+        m if m is None or not _nan(m.get("recovery_time_s")) else {**m, "recovery_time_s": None}
+        for m in _fly(controller, alpha0_deg, history)
+    ]
+
+
+def _nan(v: Any) -> bool:
+    return isinstance(v, float) and math.isnan(v)
+
+
+def _fly(controller: Controller, alpha0_deg: list[float], history: bool) -> list[dict]:
     if controller.kind == "optimal":
         out = []
         for a in alpha0_deg:
@@ -349,40 +360,26 @@ def fly(controller: Controller, alpha0_deg: list[float], history: bool) -> list[
             else:
                 out.append(dict(f8stall.run_protocol(policy, alpha0_deg=a)))
         return out
-    return fly_batch(policy, alpha0_deg, history)
+    if history:
+        return fly_batch(policy, alpha0_deg, history)
+    return [dict(m) for m in f8stall.run_protocols(policy, list(alpha0_deg), env_id=ENV_ID)]
 
 
 def envelope(controller: Controller) -> dict:
-    """The top of the interval of alpha0 from 0 up that recovers: every 0.05 deg grid
-    point flown (one batch), then the bracket of the first failure refined to 0.01 deg
-    (nine points a round), as ``f8_plant::envelope`` defines it."""
+    """The top of the interval of alpha0 from 0 up that recovers: the crate's one
+    envelope search (``f8stall.envelope``), for native and Python policies alike."""
     policy = controller.policy
     if isinstance(policy, AcTrainCli):
         return policy.envelope()
-    if _is_native(policy):
-        return dict(f8stall.envelope(policy))
-    n = int(round(MAX_ALPHA0_DEG / SCAN_STEP_DEG))
-    grid = [i * SCAN_STEP_DEG for i in range(n + 1)]
-    rec = [m["recovered"] for m in fly_batch(policy, grid)]
-    fail = next((i for i, r in enumerate(rec) if not r), None)
-    if fail is None:
-        return {"alpha0_deg": MAX_ALPHA0_DEG, "first_failure_deg": None, "islands_deg": []}
-    if fail == 0:
-        return {"alpha0_deg": 0.0, "first_failure_deg": 0.0, "islands_deg": []}
-    lo, hi = grid[fail - 1], grid[fail]
-    while hi - lo > RESOLUTION_DEG * 0.5:
-        points = list(np.linspace(lo, hi, 11)[1:-1])
-        r = [m["recovered"] for m in fly_batch(policy, points)]
-        first_bad = next((k for k, ok in enumerate(r) if not ok), len(points))
-        lo, hi = (
-            (points[first_bad - 1] if first_bad > 0 else lo),
-            (points[first_bad] if first_bad < len(points) else hi),
+    return dict(
+        f8stall.envelope(
+            policy,
+            env_id=ENV_ID,
+            max_alpha0_deg=MAX_ALPHA0_DEG,
+            scan_step_deg=SCAN_STEP_DEG,
+            resolution_deg=RESOLUTION_DEG,
         )
-    return {
-        "alpha0_deg": math.floor(lo / RESOLUTION_DEG) * RESOLUTION_DEG,
-        "first_failure_deg": hi,
-        "islands_deg": [grid[i] for i in range(fail + 1, n + 1) if rec[i]],
-    }
+    )
 
 
 # ---------------------------------------------------------------------------------------

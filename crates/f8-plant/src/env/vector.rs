@@ -23,9 +23,13 @@ use crate::plant::PlantState;
 use crate::protocol::Metrics;
 use crate::spec::EnvSpec;
 
-/// Sub-envs per thread below which one thread does the whole step: splitting costs a
-/// hand-over to the pool (a few microseconds), worth it from about a thousand.
-const MIN_CHUNK: usize = 1024;
+/// From this many sub-envs a step splits over the cores: below, handing work to
+/// another thread (a few microseconds) costs more than it saves.
+const PARALLEL_FROM: usize = 2048;
+
+/// Sub-envs per chunk of a split step. Chunks are claimed one at a time, so a thread
+/// that the machine's other load delays holds up at most one small chunk.
+const CHUNK: usize = 512;
 
 /// An episode that ended in a step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -198,16 +202,21 @@ impl Chunk {
     avx2_dispatched! {
         /// Tallies one control interval of every sub-env still flying (those that stop
         /// flying in it get 0 in `flying`).
-        pub fn tally_interval(&mut self, rules: &Rules, first: bool, reward: &mut [f64])
+        pub fn tally_interval(&mut self, rules: &Rules, all: bool, first: bool, reward: &mut [f64])
             = tally_interval_kernel, tally_interval_avx2;
     }
 
     #[inline(always)]
-    fn tally_interval_kernel(&mut self, rules: &Rules, first: bool, reward: &mut [f64]) {
+    fn tally_interval_kernel(&mut self, rules: &Rules, all: bool, first: bool, reward: &mut [f64]) {
         let m = self.len();
         let b = &self.batch;
         let t = self.tallies.slices(m);
-        tally_pass(
+        let pass = if all {
+            tally_pass::<true>
+        } else {
+            tally_pass::<false>
+        };
+        pass(
             rules,
             first,
             &b.alpha[..m],
@@ -259,22 +268,30 @@ impl Chunk {
 
     avx2_dispatched! {
         /// The step's outputs of every sub-env.
-        pub fn finish_step(&mut self, rules: &Rules, max_decisions: f64, out: &mut Out<'_>)
+        pub fn finish_step(&mut self, rules: &Rules, all: bool, max_decisions: f64, out: &mut Out<'_>)
             = finish_step_kernel, finish_step_avx2;
     }
 
     #[inline(always)]
-    fn finish_step_kernel(&mut self, rules: &Rules, max_decisions: f64, out: &mut Out<'_>) {
-        match rules.obs_dim {
-            3 => self.finish_step_dim::<3>(rules, max_decisions, out),
-            _ => self.finish_step_dim::<4>(rules, max_decisions, out),
+    fn finish_step_kernel(
+        &mut self,
+        rules: &Rules,
+        all: bool,
+        max_decisions: f64,
+        out: &mut Out<'_>,
+    ) {
+        match (rules.obs_dim, all) {
+            (3, true) => self.finish_step_dim::<3, true>(rules, max_decisions, out),
+            (3, false) => self.finish_step_dim::<3, false>(rules, max_decisions, out),
+            (_, true) => self.finish_step_dim::<4, true>(rules, max_decisions, out),
+            (_, false) => self.finish_step_dim::<4, false>(rules, max_decisions, out),
         }
     }
 
     /// Branch-free over the sub-envs; `D` the observation's width, so that its
-    /// rows are fixed-size writes.
+    /// rows are fixed-size writes; `ALL`: every sub-env flew this step.
     #[inline(always)]
-    fn finish_step_dim<const D: usize>(
+    fn finish_step_dim<const D: usize, const ALL: bool>(
         &mut self,
         rules: &Rules,
         max_decisions: f64,
@@ -305,8 +322,8 @@ impl Chunk {
         let obs = &mut out.obs[..m * D];
         let horizon = rules.horizon_intervals as f64;
         for j in 0..m {
-            let stepped = live[j] != 0.0;
-            decisions[j] += live[j];
+            let stepped = ALL || live[j] != 0.0;
+            decisions[j] += if ALL { 1.0 } else { live[j] };
             let s = [alpha[j], theta[j], q[j], elev[j]];
             returns[j] = if stepped {
                 returns[j] + reward[j]
@@ -342,7 +359,8 @@ impl Chunk {
         // Who flies: the kernel steps every plant, so those that do not (resetting,
         // waiting, or stopped within the step) get their state back afterwards.
         let mut held: Vec<(usize, PlantState)> = Vec::new();
-        if self.start_step(out.reward) > 0 {
+        let idle = self.start_step(out.reward);
+        if idle > 0 {
             for j in 0..m {
                 if self.live[j] == 0.0 {
                     held.push((j, self.batch.get(j)));
@@ -353,7 +371,8 @@ impl Chunk {
             self.start_alpha.copy_from_slice(&self.batch.alpha);
             self.batch
                 .step_with_quadratures(&self.commands, &mut self.quad);
-            self.tally_interval(rules, r == 0, out.reward);
+            // Every sub-env flies through the first interval when none is idle.
+            self.tally_interval(rules, idle == 0 && r == 0, r == 0, out.reward);
             if r + 1 == rules.action_repeat {
                 break;
             }
@@ -370,7 +389,7 @@ impl Chunk {
         for (j, state) in &held {
             self.batch.set(*j, state);
         }
-        self.finish_step(rules, max_decisions as f64, &mut out);
+        self.finish_step(rules, idle == 0, max_decisions as f64, &mut out);
         let ends = out
             .terminated
             .iter()
@@ -421,9 +440,12 @@ impl Chunk {
 /// One control interval's tally of every sub-env still flying, branch-free. Every
 /// array is its own argument: the compiler then knows that none aliases another and
 /// vectorises the loop (through struct fields it would have to check at run time).
+///
+/// `ALL`: every sub-env flies (the common step: no resets, no waiting, no departure
+/// earlier in the step), so the selects on `flying` fold away.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn tally_pass(
+fn tally_pass<const ALL: bool>(
     rules: &Rules,
     first: bool,
     alpha: &[f64],
@@ -463,7 +485,7 @@ fn tally_pass(
     // No count of those that stop here: a floating-point sum is a reduction the
     // compiler may not reorder, so it would keep the loop scalar.
     for j in 0..m {
-        let f = flying[j] != 0.0;
+        let f = ALL || flying[j] != 0.0;
         let s = [alpha[j], theta[j], q[j], elev[j]];
         let applied = rules.applied(commands[j], s[3]);
         let diverged = rules.diverged(&s);
@@ -532,8 +554,11 @@ impl VectorEnv {
             return Err(EnvError::ZeroEpisodeSteps(0));
         }
         let rules = Rules::new(spec);
-        let threads = pool::threads();
-        let n_chunks = (num_envs / MIN_CHUNK).clamp(1, threads);
+        let n_chunks = if num_envs >= PARALLEL_FROM && pool::threads() > 1 {
+            num_envs / CHUNK
+        } else {
+            1
+        };
         let chunk_len = num_envs.div_ceil(n_chunks);
         let chunks = (0..num_envs)
             .step_by(chunk_len)
