@@ -1,11 +1,13 @@
 //! The training configuration: TOML, unknown keys rejected, every value defaulted
 //! (`configs/ac-train.toml` lists them all with their meaning).
 
-use std::path::Path;
+use std::fmt;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use crate::fit::{FitConfig, Optimizer};
+use crate::quote;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -161,44 +163,87 @@ impl Default for TrainConfig {
     }
 }
 
-fn positive(key: &str, v: f64) -> Result<(), String> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(format!("{key} = {v}: must be a positive finite number"))
+/// What is wrong with a training configuration; every variant names the key or the
+/// file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// Not TOML, an unknown key, or a value of the wrong type.
+    #[error("malformed training config: {0}")]
+    Syntax(String),
+    /// A value outside its range: `key = value: rule`.
+    #[error("{key} = {value}: {rule}")]
+    Invalid {
+        key: String,
+        value: String,
+        rule: &'static str,
+    },
+    #[error("cannot read config {}: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    InFile {
+        path: PathBuf,
+        #[source]
+        source: Box<ConfigError>,
+    },
+}
+
+impl ConfigError {
+    pub(crate) fn invalid(key: impl Into<String>, value: impl fmt::Debug, rule: &'static str) -> Self {
+        ConfigError::Invalid {
+            key: key.into(),
+            value: format!("{value:?}"),
+            rule,
+        }
     }
 }
 
-fn at_least_one(key: &str, v: usize) -> Result<(), String> {
+fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(key, v, "must be a positive finite number"))
+    }
+}
+
+fn at_least_one(key: &str, v: usize) -> Result<(), ConfigError> {
     if v >= 1 {
         Ok(())
     } else {
-        Err(format!("{key} = {v}: must be at least 1"))
+        Err(ConfigError::invalid(key, v, "must be at least 1"))
     }
 }
 
 impl TrainConfig {
-    pub fn from_toml_str(text: &str) -> Result<TrainConfig, String> {
+    pub fn from_toml_str(text: &str) -> Result<TrainConfig, ConfigError> {
         let c: TrainConfig =
-            toml::from_str(text).map_err(|e| format!("malformed training config: {e}"))?;
+            toml::from_str(text).map_err(|e| ConfigError::Syntax(quote::toml_error(text, &e)))?;
         c.validate()?;
         Ok(c)
     }
 
-    pub fn from_path(path: &Path) -> Result<TrainConfig, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read config {}: {e}", path.display()))?;
-        TrainConfig::from_toml_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    pub fn from_path(path: &Path) -> Result<TrainConfig, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        TrainConfig::from_toml_str(&text).map_err(|e| ConfigError::InFile {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        })
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let n = &self.network;
         for (key, h) in [
             ("network.action_hidden", n.action_hidden),
             ("network.critic_hidden", n.critic_hidden),
         ] {
             if h.contains(&0) || h.iter().any(|&w| w > 256) {
-                return Err(format!("{key} = {h:?}: widths must be in 1..=256"));
+                return Err(ConfigError::invalid(key, h, "widths must be in 1..=256"));
             }
         }
         let s = &self.sampling;
@@ -206,38 +251,42 @@ impl TrainConfig {
         at_least_one("sampling.sample_every_steps", s.sample_every_steps)?;
         positive("sampling.rollout_s", s.rollout_s)?;
         if !(s.envelope_margin_deg.is_finite() && s.envelope_margin_deg >= 0.0) {
-            return Err(format!(
-                "sampling.envelope_margin_deg = {}: must be >= 0 (0: always the full range)",
-                s.envelope_margin_deg
+            return Err(ConfigError::invalid(
+                "sampling.envelope_margin_deg",
+                s.envelope_margin_deg,
+                "must be >= 0 (0: always the full range)",
             ));
         }
         positive("sampling.recovered_within_deg", s.recovered_within_deg)?;
         positive("sampling.sample_until_s", s.sample_until_s)?;
         positive("sampling.domain_margin_deg", s.domain_margin_deg)?;
+        positive("sampling.domain_alpha_deg", s.domain_alpha_deg)?;
         if !(s.alpha0_max_deg.is_finite()
             && s.alpha0_max_deg > 0.0
             && s.alpha0_max_deg < s.domain_alpha_deg)
         {
-            return Err(format!(
-                "sampling.alpha0_max_deg = {}: must be positive and below sampling.domain_alpha_deg = {}",
-                s.alpha0_max_deg, s.domain_alpha_deg
+            return Err(ConfigError::invalid(
+                "sampling.alpha0_max_deg",
+                s.alpha0_max_deg,
+                "must be positive and below sampling.domain_alpha_deg",
             ));
         }
-        positive("sampling.domain_alpha_deg", s.domain_alpha_deg)?;
         let d = &self.dhp;
         positive("dhp.action_tolerance_deg", d.action_tolerance_deg)?;
         positive("dhp.critic_tolerance", d.critic_tolerance)?;
         if !(0.0..=1.0).contains(&d.trace_decay) {
-            return Err(format!(
-                "dhp.trace_decay = {}: must be in [0, 1]",
-                d.trace_decay
+            return Err(ConfigError::invalid(
+                "dhp.trace_decay",
+                d.trace_decay,
+                "must be in [0, 1]",
             ));
         }
         at_least_one("dhp.action_iterations", d.action_iterations)?;
         if !(d.target_overshoot.is_finite() && d.target_overshoot >= 1.0) {
-            return Err(format!(
-                "dhp.target_overshoot = {}: must be at least 1",
-                d.target_overshoot
+            return Err(ConfigError::invalid(
+                "dhp.target_overshoot",
+                d.target_overshoot,
+                "must be at least 1",
             ));
         }
         positive("dhp.lag_command_weight", d.lag_command_weight)?;
@@ -245,8 +294,10 @@ impl TrainConfig {
         self.critic_fit.validate("critic_fit")?;
         let e = self.progress.envelope_step_deg;
         if !(e.is_finite() && e >= 0.0) {
-            return Err(format!(
-                "progress.envelope_step_deg = {e}: must be >= 0 (0 turns the scan off)"
+            return Err(ConfigError::invalid(
+                "progress.envelope_step_deg",
+                e,
+                "must be >= 0 (0 turns the scan off)",
             ));
         }
         Ok(())
@@ -268,15 +319,45 @@ mod tests {
 
     #[test]
     fn bad_values_and_unknown_keys_are_named() {
-        let e = TrainConfig::from_toml_str("[dhp]\ntrace_decay = 1.5\n").unwrap_err();
-        assert!(e.contains("dhp.trace_decay = 1.5"), "{e}");
-        let e = TrainConfig::from_toml_str("[dhp]\ncycels = 3\n").unwrap_err();
-        assert!(e.contains("cycels"), "{e}");
-        let e = TrainConfig::from_toml_str("[network]\naction_hidden = [0, 4]\n").unwrap_err();
-        assert!(e.contains("network.action_hidden"), "{e}");
-        let e = TrainConfig::from_toml_str("[action_fit]\noptimizer = \"sgd\"\n").unwrap_err();
-        assert!(e.contains("sgd"), "{e}");
-        let e = TrainConfig::from_toml_str("[sampling]\nrollout_s = -1.0\n").unwrap_err();
-        assert!(e.contains("sampling.rollout_s = -1"), "{e}");
+        let err = |text: &str| TrainConfig::from_toml_str(text).unwrap_err();
+        assert!(matches!(
+            err("[dhp]\ntrace_decay = 1.5\n"),
+            ConfigError::Invalid { key, value, .. } if key == "dhp.trace_decay" && value == "1.5"
+        ));
+        for (text, needle) in [
+            ("[dhp]\ntrace_decay = 1.5\n", "dhp.trace_decay = 1.5: must be in [0, 1]"),
+            ("[dhp]\ncycels = 3\n", "line 2, column 1: unknown field `cycels`"),
+            ("[network]\naction_hidden = [0, 4]\n", "network.action_hidden = [0, 4]"),
+            ("[action_fit]\noptimizer = \"sgd\"\n", "sgd"),
+            ("[sampling]\nrollout_s = -1.0\n", "sampling.rollout_s = -1.0"),
+            ("[critic_fit]\nadam_batch_size = 0\n", "critic_fit.adam_batch_size = 0"),
+        ] {
+            let e = err(text).to_string();
+            assert!(e.contains(needle), "{needle:?} not in {e:?}");
+        }
+    }
+
+    #[test]
+    fn a_long_unknown_key_is_cut_in_the_message() {
+        let key = "k".repeat(5000);
+        let e = TrainConfig::from_toml_str(&format!("[dhp]\n{key} = 1\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(&"k".repeat(80)), "{e}");
+        assert!(!e.contains(&"k".repeat(81)), "{e}");
+        assert!(e.len() < 1000, "{} chars", e.len());
+    }
+
+    #[test]
+    fn a_file_error_names_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.toml");
+        std::fs::write(&path, "[dhp]\ncycles = 0.5\n").unwrap();
+        let e = TrainConfig::from_path(&path).unwrap_err();
+        assert!(matches!(&e, ConfigError::InFile { source, .. } if matches!(**source, ConfigError::Syntax(_))));
+        assert!(e.to_string().starts_with(&path.display().to_string()), "{e}");
+        let e = TrainConfig::from_path(&dir.path().join("none.toml")).unwrap_err();
+        assert!(matches!(&e, ConfigError::Read { source, .. } if source.kind() == std::io::ErrorKind::NotFound));
+        assert!(e.to_string().contains("none.toml"), "{e}");
     }
 }

@@ -10,6 +10,7 @@ use rand::seq::SliceRandom;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::config::ConfigError;
 use crate::net::Network;
 
 /// Inputs and targets, sample-major.
@@ -92,21 +93,28 @@ impl Default for FitConfig {
 }
 
 impl FitConfig {
-    pub fn validate(&self, section: &str) -> Result<(), String> {
+    pub fn validate(&self, section: &str) -> Result<(), ConfigError> {
+        let key = |name: &str| format!("{section}.{name}");
         if !(self.lm_damping.is_finite() && self.lm_damping > 0.0) {
-            return Err(format!(
-                "{section}.lm_damping = {}: must be positive",
-                self.lm_damping
+            return Err(ConfigError::invalid(
+                key("lm_damping"),
+                self.lm_damping,
+                "must be positive",
             ));
         }
         if !(self.adam_learning_rate.is_finite() && self.adam_learning_rate > 0.0) {
-            return Err(format!(
-                "{section}.adam_learning_rate = {}: must be positive",
-                self.adam_learning_rate
+            return Err(ConfigError::invalid(
+                key("adam_learning_rate"),
+                self.adam_learning_rate,
+                "must be positive",
             ));
         }
         if self.adam_batch_size == 0 {
-            return Err(format!("{section}.adam_batch_size = 0: must be at least 1"));
+            return Err(ConfigError::invalid(
+                key("adam_batch_size"),
+                0,
+                "must be at least 1",
+            ));
         }
         Ok(())
     }

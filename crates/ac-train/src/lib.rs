@@ -5,7 +5,12 @@
 //! - [`fit`]: Levenberg-Marquardt and Adam fits;
 //! - [`dhp`]: the action and critic targets from the plant's exact step sensitivities;
 //! - [`train`]: LQR pre-training and the training cycle;
-//! - [`policy`]: the policy file and [`Policy`], an `f8_plant::Controller`.
+//! - [`policy`]: the policy file and [`Policy`], an `f8_plant::Controller`;
+//! - [`run`]: a training run on disk: the policy, its checkpoint and its lock;
+//! - [`store`]: whole-or-nothing writes and the advisory lock.
+//!
+//! The `cli` feature (on by default) builds the `ac-train` binary; without it the
+//! library needs neither `clap` nor `indicatif`.
 //!
 //! ```no_run
 //! use f8_plant::{protocol::run_from_alpha, Controller};
@@ -20,8 +25,12 @@ pub mod fit;
 pub mod laws;
 pub mod net;
 pub mod policy;
+pub mod quote;
+pub mod run;
+pub mod store;
 pub mod train;
 
-pub use config::TrainConfig;
-pub use policy::{Policy, PolicyError, PolicyFile};
-pub use train::Trainer;
+pub use config::{ConfigError, TrainConfig};
+pub use policy::{FormatError, Policy, PolicyError, PolicyFile};
+pub use run::{Run, RunError, RunFiles};
+pub use train::{TrainError, Trainer};

@@ -10,6 +10,48 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+/// Layer widths above this are refused: no policy needs them, and the weight count of
+/// the sizes stays far from overflowing.
+pub const MAX_LAYER_WIDTH: usize = 4096;
+
+/// An inconsistency in a network as a policy file stores it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NetworkError {
+    #[error("sizes = {sizes:?}: layer {layer} must have 1..={MAX_LAYER_WIDTH} units")]
+    LayerWidth { sizes: [usize; 4], layer: usize },
+    #[error("{got} weights for sizes {sizes:?}, which need {need}")]
+    WeightCount {
+        got: usize,
+        sizes: [usize; 4],
+        need: usize,
+    },
+    #[error("{name} has {got} entries for {need} {of}")]
+    ScaleCount {
+        name: &'static str,
+        got: usize,
+        need: usize,
+        of: &'static str,
+    },
+    #[error("{name}[{index}] = {value}: must be positive and finite")]
+    BadScale {
+        name: &'static str,
+        index: usize,
+        value: f64,
+    },
+    #[error("linear has {got} entries for {outputs} outputs x {inputs} inputs")]
+    LinearCount {
+        got: usize,
+        outputs: usize,
+        inputs: usize,
+    },
+    #[error("{name}[{index}] = {value}: not a finite number")]
+    NotFinite {
+        name: &'static str,
+        index: usize,
+        value: f64,
+    },
+}
+
 /// How the network is tied to trim (x = 0).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -143,63 +185,61 @@ impl Network {
     }
 
     /// Every inconsistency a file could carry, named.
-    pub fn validate(&self) -> Result<(), String> {
-        if let Some(i) = self.sizes.iter().position(|&s| s == 0) {
-            return Err(format!("sizes = {:?}: layer {i} is empty", self.sizes));
+    pub fn validate(&self) -> Result<(), NetworkError> {
+        if let Some(layer) = self
+            .sizes
+            .iter()
+            .position(|&s| s == 0 || s > MAX_LAYER_WIDTH)
+        {
+            return Err(NetworkError::LayerWidth {
+                sizes: self.sizes,
+                layer,
+            });
         }
         let l = Layout::of(self.sizes);
         if self.weights.len() != l.total {
-            return Err(format!(
-                "{} weights for sizes {:?}, which need {}",
-                self.weights.len(),
-                self.sizes,
-                l.total
-            ));
+            return Err(NetworkError::WeightCount {
+                got: self.weights.len(),
+                sizes: self.sizes,
+                need: l.total,
+            });
         }
-        if self.input_scale.len() != l.n {
-            return Err(format!(
-                "input_scale has {} entries for {} inputs",
-                self.input_scale.len(),
-                l.n
-            ));
-        }
-        if self.output_scale.len() != l.m {
-            return Err(format!(
-                "output_scale has {} entries for {} outputs",
-                self.output_scale.len(),
-                l.m
-            ));
+        for (name, v, need, of) in [
+            ("input_scale", &self.input_scale, l.n, "inputs"),
+            ("output_scale", &self.output_scale, l.m, "outputs"),
+        ] {
+            if v.len() != need {
+                return Err(NetworkError::ScaleCount {
+                    name,
+                    got: v.len(),
+                    need,
+                    of,
+                });
+            }
         }
         for (name, v) in [
             ("input_scale", &self.input_scale),
             ("output_scale", &self.output_scale),
         ] {
-            if let Some((i, s)) = v
+            if let Some((index, &value)) = v
                 .iter()
                 .enumerate()
                 .find(|(_, s)| !(s.is_finite() && **s > 0.0))
             {
-                return Err(format!("{name}[{i}] = {s}: must be positive and finite"));
+                return Err(NetworkError::BadScale { name, index, value });
             }
         }
-        if let Some((i, w)) = self
-            .weights
-            .iter()
-            .enumerate()
-            .find(|(_, w)| !w.is_finite())
-        {
-            return Err(format!("weights[{i}] = {w}: not a finite number"));
-        }
         if self.linear.len() != l.m * l.n {
-            return Err(format!(
-                "linear has {} entries for {} outputs x {} inputs",
-                self.linear.len(),
-                l.m,
-                l.n
-            ));
+            return Err(NetworkError::LinearCount {
+                got: self.linear.len(),
+                outputs: l.m,
+                inputs: l.n,
+            });
         }
-        if let Some((i, w)) = self.linear.iter().enumerate().find(|(_, w)| !w.is_finite()) {
-            return Err(format!("linear[{i}] = {w}: not a finite number"));
+        for (name, v) in [("weights", &self.weights), ("linear", &self.linear)] {
+            if let Some((index, &value)) = v.iter().enumerate().find(|(_, w)| !w.is_finite()) {
+                return Err(NetworkError::NotFinite { name, index, value });
+            }
         }
         Ok(())
     }
@@ -558,12 +598,21 @@ mod tests {
         let mut n = net([3, 4, 4, 1], Origin::Flat);
         assert!(n.validate().is_ok());
         n.weights.pop();
-        assert!(n.validate().unwrap_err().contains("40 weights"));
+        assert!(n.validate().unwrap_err().to_string().contains("40 weights"));
         let mut n = net([3, 4, 4, 1], Origin::Flat);
         n.weights[5] = f64::NAN;
-        assert!(n.validate().unwrap_err().contains("weights[5]"));
+        assert!(matches!(
+            n.validate(),
+            Err(NetworkError::NotFinite { name: "weights", index: 5, .. })
+        ));
         let mut n = net([3, 4, 4, 1], Origin::Flat);
         n.input_scale[1] = 0.0;
-        assert!(n.validate().unwrap_err().contains("input_scale[1]"));
+        assert!(n.validate().unwrap_err().to_string().contains("input_scale[1] = 0"));
+        let mut n = net([3, 4, 4, 1], Origin::Flat);
+        n.sizes = [3, usize::MAX, usize::MAX, 1];
+        assert_eq!(
+            n.validate(),
+            Err(NetworkError::LayerWidth { sizes: n.sizes, layer: 1 })
+        );
     }
 }

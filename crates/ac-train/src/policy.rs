@@ -1,13 +1,11 @@
 //! The policy file and the trained policy as a controller.
 //!
 //! The file is JSON: a schema name and version, the env spec the policy was trained
-//! for, the seed and training configuration, both networks, and the training state (the
-//! file doubles as the checkpoint that `--resume` continues from). It is written whole
-//! or not at all: a temporary file in the same directory, synced, then renamed over
-//! the target.
+//! for, the seed and training configuration, both networks, and the training state. A
+//! run's checkpoint ([`crate::run`]) is a file of the same form whose training is not
+//! complete yet; [`Policy::load`] refuses such a file unless asked not to. Files are
+//! written whole or not at all ([`crate::store::write_atomically`]).
 
-use std::fmt;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector4;
@@ -15,24 +13,109 @@ use serde::{Deserialize, Serialize};
 
 use f8_plant::{Controller, EnvSpec, PlantState};
 
-use crate::config::TrainConfig;
+use crate::config::{ConfigError, TrainConfig};
 use crate::dhp::{ActionLaw, Costate};
 use crate::laws::{ActionNet, CriticNet};
-use crate::net::Network;
+use crate::net::{Network, NetworkError};
+use crate::quote::{cut_quoted, quoted};
+use crate::store::write_atomically;
 
 pub const SCHEMA: &str = "ac-train/policy";
 pub const SCHEMA_VERSION: u32 = 1;
 
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct PolicyError(pub String);
+/// The keys of a policy file, in the order they are written.
+pub const KEYS: [&str; 8] = [
+    "schema",
+    "schema_version",
+    "spec",
+    "seed",
+    "config",
+    "action",
+    "critic",
+    "training",
+];
 
-impl fmt::Display for PolicyError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
+/// A policy file that could not be read, written or used.
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyError {
+    #[error("cannot read policy file {}: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("cannot write policy file {}: {source}", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    Invalid {
+        path: PathBuf,
+        #[source]
+        source: FormatError,
+    },
+    /// A checkpoint (or a file of an interrupted run): its policy is not the trained one.
+    #[error(
+        "{}: training is not complete ({cycles_done} of at most {cycles} cycles): finish it \
+         with `ac-train train --resume`, or allow an incomplete policy explicitly",
+        path.display()
+    )]
+    Incomplete {
+        path: PathBuf,
+        cycles_done: usize,
+        cycles: usize,
+    },
 }
 
-impl std::error::Error for PolicyError {}
+/// What is wrong inside a policy file's text; every variant names the key and, where
+/// the file gives one, the value (cut to 80 characters).
+#[derive(Debug, thiserror::Error)]
+pub enum FormatError {
+    #[error("malformed or truncated policy file: {0}")]
+    Json(String),
+    #[error("no \"schema\" key: not an ac-train policy (expected {SCHEMA:?})")]
+    NoSchema,
+    #[error("schema = {found}: not an ac-train policy (expected {SCHEMA:?})")]
+    Schema { found: String },
+    #[error("no integer \"schema_version\" key")]
+    NoSchemaVersion,
+    #[error("schema_version = {found}: this build reads version {SCHEMA_VERSION}")]
+    SchemaVersion { found: u64 },
+    #[error("unknown key {key} (expected {KEYS:?})")]
+    UnknownKey { key: String },
+    #[error("missing key {key:?}")]
+    MissingKey { key: &'static str },
+    /// A part that does not parse as its type: serde's message, quoted values cut.
+    #[error("{key}: {message}")]
+    Part { key: &'static str, message: String },
+    #[error("spec: {0}")]
+    Spec(#[source] f8_plant::SpecError),
+    #[error("config: {0}")]
+    Config(#[source] ConfigError),
+    #[error("{which} network: {source}")]
+    Network {
+        which: &'static str,
+        #[source]
+        source: NetworkError,
+    },
+    #[error(
+        "{which} network sizes = {got:?}: spec {spec} (state dimension {state_dim}) and the \
+         config need {want:?}"
+    )]
+    NetworkSizes {
+        which: &'static str,
+        got: [usize; 4],
+        want: [usize; 4],
+        spec: String,
+        state_dim: usize,
+    },
+    #[error("training.cycles_done = {cycles_done} but the history has {history} cycles")]
+    CyclesDone { cycles_done: usize, history: usize },
+    #[error("training.history[{index}].cycle = {found}: expected {}", index + 1)]
+    HistoryCycle { index: usize, found: usize },
+}
 
 /// The residuals of one training cycle (and where the policy stood after it).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -89,120 +172,106 @@ pub struct PolicyFile {
 
 impl PolicyFile {
     /// Every inconsistency between the parts of a file, named.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FormatError> {
         if self.schema != SCHEMA {
-            return Err(format!(
-                "schema = {:?}: not an ac-train policy (expected {SCHEMA:?})",
-                self.schema
-            ));
+            return Err(FormatError::Schema {
+                found: quoted(&self.schema),
+            });
         }
         if self.schema_version != SCHEMA_VERSION {
-            return Err(format!(
-                "schema_version = {}: this build reads version {SCHEMA_VERSION}",
-                self.schema_version
-            ));
+            return Err(FormatError::SchemaVersion {
+                found: self.schema_version.into(),
+            });
         }
-        self.spec.validate().map_err(|e| format!("spec: {e}"))?;
-        self.config.validate().map_err(|e| format!("config: {e}"))?;
-        self.action
-            .validate()
-            .map_err(|e| format!("action network: {e}"))?;
-        self.critic
-            .validate()
-            .map_err(|e| format!("critic network: {e}"))?;
+        self.spec.validate().map_err(FormatError::Spec)?;
+        self.config.validate().map_err(FormatError::Config)?;
+        for (which, net) in [("action", &self.action), ("critic", &self.critic)] {
+            net.validate()
+                .map_err(|source| FormatError::Network { which, source })?;
+        }
         let n = self.spec.plant().state_dim();
-        let expect = |what: &str, got: [usize; 4], want: [usize; 4]| {
-            if got == want {
-                Ok(())
-            } else {
-                Err(format!(
-                    "{what} network sizes = {got:?}: spec {:?} (state dimension {n}) and the config need {want:?}",
-                    self.spec.id
-                ))
-            }
-        };
         let [a1, a2] = self.config.network.action_hidden;
         let [c1, c2] = self.config.network.critic_hidden;
-        expect("action", self.action.sizes, [n, a1, a2, 1])?;
-        expect("critic", self.critic.sizes, [n, c1, c2, n])?;
+        for (which, got, want) in [
+            ("action", self.action.sizes, [n, a1, a2, 1]),
+            ("critic", self.critic.sizes, [n, c1, c2, n]),
+        ] {
+            if got != want {
+                return Err(FormatError::NetworkSizes {
+                    which,
+                    got,
+                    want,
+                    spec: quoted(&self.spec.id),
+                    state_dim: n,
+                });
+            }
+        }
         let t = &self.training;
         if t.history.len() != t.cycles_done {
-            return Err(format!(
-                "training.cycles_done = {} but the history has {} cycles",
-                t.cycles_done,
-                t.history.len()
-            ));
+            return Err(FormatError::CyclesDone {
+                cycles_done: t.cycles_done,
+                history: t.history.len(),
+            });
         }
-        if let Some((i, r)) = t.history.iter().enumerate().find(|(i, r)| r.cycle != i + 1) {
-            return Err(format!(
-                "training.history[{i}].cycle = {}: expected {}",
-                r.cycle,
-                i + 1
-            ));
+        if let Some((index, r)) = t.history.iter().enumerate().find(|(i, r)| r.cycle != i + 1) {
+            return Err(FormatError::HistoryCycle {
+                index,
+                found: r.cycle,
+            });
         }
         Ok(())
     }
 
-    pub fn from_json(text: &str) -> Result<PolicyFile, String> {
+    pub fn from_json(text: &str) -> Result<PolicyFile, FormatError> {
         // The schema first, so that another JSON file is named as such rather than by
         // its first missing field.
         let value: serde_json::Value = serde_json::from_str(text)
-            .map_err(|e| format!("malformed or truncated policy file: {e}"))?;
-        match value.get("schema").and_then(|s| s.as_str()) {
-            Some(SCHEMA) => {}
+            .map_err(|e| FormatError::Json(cut_quoted(&e.to_string())))?;
+        match value.get("schema") {
+            Some(serde_json::Value::String(s)) if s == SCHEMA => {}
+            Some(serde_json::Value::String(other)) => {
+                return Err(FormatError::Schema {
+                    found: quoted(other),
+                })
+            }
             Some(other) => {
-                return Err(format!(
-                    "schema = {other:?}: not an ac-train policy (expected {SCHEMA:?})"
-                ))
+                return Err(FormatError::Schema {
+                    found: quoted(&other.to_string()),
+                })
             }
-            None => {
-                return Err(format!(
-                    "no \"schema\" key: not an ac-train policy (expected {SCHEMA:?})"
-                ))
-            }
+            None => return Err(FormatError::NoSchema),
         }
         match value.get("schema_version").and_then(|s| s.as_u64()) {
-            Some(v) if v == SCHEMA_VERSION as u64 => {}
-            Some(v) => {
-                return Err(format!(
-                    "schema_version = {v}: this build reads version {SCHEMA_VERSION}"
-                ))
-            }
-            None => return Err("no integer \"schema_version\" key".into()),
+            Some(v) if v == u64::from(SCHEMA_VERSION) => {}
+            Some(found) => return Err(FormatError::SchemaVersion { found }),
+            None => return Err(FormatError::NoSchemaVersion),
+        }
+        let serde_json::Value::Object(obj) = value else {
+            unreachable!("only an object has a schema key")
+        };
+        if let Some(k) = obj.keys().find(|k| !KEYS.contains(&k.as_str())) {
+            return Err(FormatError::UnknownKey { key: quoted(k) });
         }
         // Part by part, so that a bad value is named by the part it sits in.
-        let obj = value
-            .as_object()
-            .expect("a value with a schema key is an object");
-        const KEYS: [&str; 8] = [
-            "schema",
-            "schema_version",
-            "spec",
-            "seed",
-            "config",
-            "action",
-            "critic",
-            "training",
-        ];
-        if let Some(k) = obj.keys().find(|k| !KEYS.contains(&k.as_str())) {
-            return Err(format!("unknown key {k:?} (expected {KEYS:?})"));
-        }
         fn part<T: serde::de::DeserializeOwned>(
             obj: &serde_json::Map<String, serde_json::Value>,
-            key: &str,
-        ) -> Result<T, String> {
-            let v = obj.get(key).ok_or_else(|| format!("missing key {key:?}"))?;
-            serde_json::from_value(v.clone()).map_err(|e| format!("{key}: {e}"))
+            key: &'static str,
+        ) -> Result<T, FormatError> {
+            let v = obj.get(key).ok_or(FormatError::MissingKey { key })?;
+            T::deserialize(v).map_err(|e| FormatError::Part {
+                key,
+                message: cut_quoted(&e.to_string()),
+            })
         }
         let file = PolicyFile {
             schema: SCHEMA.into(),
             schema_version: SCHEMA_VERSION,
-            spec: part(obj, "spec")?,
-            seed: part(obj, "seed")?,
-            config: part(obj, "config")?,
-            action: part(obj, "action")?,
-            critic: part(obj, "critic")?,
-            training: part(obj, "training")?,
+            spec: part(&obj, "spec")?,
+            seed: part(&obj, "seed")?,
+            config: part(&obj, "config")?,
+            action: part(&obj, "action")?,
+            critic: part(&obj, "critic")?,
+            training: part(&obj, "training")?,
         };
         file.validate()?;
         Ok(file)
@@ -214,45 +283,25 @@ impl PolicyFile {
         s
     }
 
+    /// Read and check a file, complete or not (a checkpoint is read this way).
     pub fn load(path: &Path) -> Result<PolicyFile, PolicyError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| PolicyError(format!("cannot read policy file {}: {e}", path.display())))?;
-        PolicyFile::from_json(&text).map_err(|e| PolicyError(format!("{}: {e}", path.display())))
+        let text = std::fs::read_to_string(path).map_err(|source| PolicyError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        PolicyFile::from_json(&text).map_err(|source| PolicyError::Invalid {
+            path: path.to_path_buf(),
+            source,
+        })
     }
 
     /// Whole or not at all.
     pub fn save(&self, path: &Path) -> Result<(), PolicyError> {
-        write_atomically(path, self.to_json().as_bytes())
-            .map_err(|e| PolicyError(format!("cannot write policy file {}: {e}", path.display())))
+        write_atomically(path, self.to_json().as_bytes()).map_err(|source| PolicyError::Write {
+            path: path.to_path_buf(),
+            source,
+        })
     }
-}
-
-/// Write to a temporary file beside `path`, sync it, rename it over `path`; the
-/// folders on the way are made first (`--out runs/ac/policy.json` on a fresh clone).
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&dir)?;
-    let name = path
-        .file_name()
-        .ok_or_else(|| std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path"))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }
 
 /// A trained adaptive-critic policy: `u = clip(action(x))` with the spec's elevator
@@ -266,15 +315,30 @@ pub struct Policy {
 }
 
 impl Policy {
-    /// Read and check a policy file.
+    /// Read and check the policy of a finished training run: a checkpoint, or the file
+    /// of a run that stopped early, is refused ([`PolicyError::Incomplete`]).
     pub fn load(path: impl AsRef<Path>) -> Result<Policy, PolicyError> {
-        Ok(Policy::from_file_unchecked(PolicyFile::load(
-            path.as_ref(),
-        )?))
+        Policy::load_with(path, false)
     }
 
-    pub fn from_file(file: PolicyFile) -> Result<Policy, PolicyError> {
-        file.validate().map_err(PolicyError)?;
+    /// [`Policy::load`], or with `allow_incomplete` the policy of an unfinished run as it
+    /// stands.
+    pub fn load_with(path: impl AsRef<Path>, allow_incomplete: bool) -> Result<Policy, PolicyError> {
+        let path = path.as_ref();
+        let file = PolicyFile::load(path)?;
+        if !(allow_incomplete || file.training.complete) {
+            return Err(PolicyError::Incomplete {
+                path: path.to_path_buf(),
+                cycles_done: file.training.cycles_done,
+                cycles: file.config.dhp.cycles,
+            });
+        }
+        Ok(Policy::from_file_unchecked(file))
+    }
+
+    /// Any consistent file, complete or not (the trainer's own policy mid-run).
+    pub fn from_file(file: PolicyFile) -> Result<Policy, FormatError> {
+        file.validate()?;
         Ok(Policy::from_file_unchecked(file))
     }
 

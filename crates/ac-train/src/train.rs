@@ -15,7 +15,7 @@ use f8_plant::envelope::{envelope, EnvelopeOptions};
 use f8_plant::lqr::dlqr;
 use f8_plant::{EnvSpec, PlantState};
 
-use crate::config::TrainConfig;
+use crate::config::{ConfigError, TrainConfig};
 use crate::dhp::{
     action_target, costate_targets, policy, rollout, ActionLaw, ActionSearch, Costate, Dynamics,
     LinearAction, LinearCostate, PlantDynamics, Rollout, Utility,
@@ -24,8 +24,18 @@ use crate::fit::{fit, Dataset};
 use crate::laws::{ActionNet, CriticNet};
 use crate::net::{Network, Origin};
 use crate::policy::{
-    CycleRecord, Policy, PolicyFile, PretrainRecord, TrainingState, SCHEMA, SCHEMA_VERSION,
+    CycleRecord, FormatError, Policy, PolicyFile, PretrainRecord, TrainingState, SCHEMA,
+    SCHEMA_VERSION,
 };
+
+/// A spec or configuration a training cannot start from.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("env spec: {0}")]
+    Spec(#[source] f8_plant::SpecError),
+    #[error("training config: {0}")]
+    Config(#[source] ConfigError),
+}
 
 /// Input scales of the networks, `[alpha, theta, q, elevator / limit]`: the sizes the
 /// states reach in a recovery from the stall region (rad, rad, rad/s).
@@ -119,9 +129,9 @@ pub struct Trainer {
 impl Trainer {
     /// Fresh networks, pre-trained on the LQR solution so that the first policy is
     /// admissible.
-    pub fn new(spec: &EnvSpec, config: &TrainConfig, seed: u64) -> Result<Trainer, String> {
-        spec.validate().map_err(|e| e.0)?;
-        config.validate()?;
+    pub fn new(spec: &EnvSpec, config: &TrainConfig, seed: u64) -> Result<Trainer, TrainError> {
+        spec.validate().map_err(TrainError::Spec)?;
+        config.validate().map_err(TrainError::Config)?;
         let problem = Problem::new(spec, config);
         let n = problem.state_dim();
         let limit = problem.dynamics.limit_rad();
@@ -215,7 +225,7 @@ impl Trainer {
     }
 
     /// Continue from a checkpoint.
-    pub fn from_file(file: PolicyFile) -> Result<Trainer, String> {
+    pub fn from_file(file: PolicyFile) -> Result<Trainer, FormatError> {
         file.validate()?;
         Ok(Trainer {
             problem: Problem::new(&file.spec, &file.config),
@@ -425,11 +435,28 @@ impl Trainer {
         }
     }
 
-    /// Cycles until complete; `on_cycle` sees the trainer after each (to checkpoint it).
+    /// Cycles until complete; `on_cycle` sees the trainer after each.
     pub fn train(&mut self, mut on_cycle: impl FnMut(&Trainer, &CycleRecord)) {
+        let result = self.try_train(|t, r| {
+            on_cycle(t, r);
+            Ok::<(), std::convert::Infallible>(())
+        });
+        match result {
+            Ok(()) => {}
+            Err(never) => match never {},
+        }
+    }
+
+    /// Cycles until complete or until `on_cycle` (which checkpoints) fails: a run that
+    /// cannot save its progress stops at once instead of training on for nothing.
+    pub fn try_train<E>(
+        &mut self,
+        mut on_cycle: impl FnMut(&Trainer, &CycleRecord) -> Result<(), E>,
+    ) -> Result<(), E> {
         while !self.training.complete {
             let record = self.run_cycle();
-            on_cycle(self, &record);
+            on_cycle(self, &record)?;
         }
+        Ok(())
     }
 }

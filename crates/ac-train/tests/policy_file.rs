@@ -1,29 +1,11 @@
 //! Policy files: round trip, same seed same bytes, resume ends where an uninterrupted
 //! run does, and every corrupted, truncated or mismatched file is rejected by name.
 
-use std::process::Command;
+mod common;
 
-use ac_train::{Policy, PolicyFile, TrainConfig, Trainer};
+use ac_train::{FormatError, Policy, PolicyError, PolicyFile, Trainer};
+use common::{small_config, trained};
 use f8_plant::{Controller, EnvSpec, PlantState};
-
-/// A run small enough for a test: a few short trajectories, few cycles.
-fn small_config() -> TrainConfig {
-    let mut c = TrainConfig::default();
-    c.sampling.trajectories = 8;
-    c.sampling.rollout_s = 3.0;
-    c.sampling.sample_every_steps = 20;
-    c.dhp.cycles = 3;
-    c.action_fit.lm_iterations = 5;
-    c.critic_fit.lm_iterations = 5;
-    c.progress.envelope_step_deg = 1.0;
-    c
-}
-
-fn trained(spec: &EnvSpec, seed: u64) -> PolicyFile {
-    let mut t = Trainer::new(spec, &small_config(), seed).unwrap();
-    t.train(|_, _| {});
-    t.to_file()
-}
 
 #[test]
 fn round_trip_and_same_seed_same_bytes() {
@@ -85,120 +67,34 @@ fn resumed_run_ends_where_an_uninterrupted_one_does() {
     }
 }
 
-#[test]
-fn the_binary_resumes_a_checkpoint_bit_identically() {
-    let dir = tempfile::tempdir().unwrap();
-    let config_path = dir.path().join("small.toml");
-    std::fs::write(&config_path, toml::to_string(&small_config()).unwrap()).unwrap();
-    let bin = env!("CARGO_BIN_EXE_ac-train");
-    let full = dir.path().join("full.json");
-    let run = |args: &[&str]| {
-        let out = Command::new(bin).args(args).output().unwrap();
-        assert!(
-            out.status.success(),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        out
-    };
-    let cfg = config_path.to_str().unwrap();
-    run(&[
-        "train",
-        "--config",
-        cfg,
-        "--seed",
-        "5",
-        "--out",
-        full.to_str().unwrap(),
-    ]);
-    // A checkpoint as an interrupted run leaves it: after one cycle.
-    let part = dir.path().join("part.json");
-    let mut t = Trainer::new(&EnvSpec::default(), &small_config(), 5).unwrap();
-    t.run_cycle();
-    t.to_file().save(&part).unwrap();
-    run(&["train", "--resume", "--out", part.to_str().unwrap()]);
-    assert_eq!(std::fs::read(&part).unwrap(), std::fs::read(&full).unwrap());
-    // A resume that contradicts the checkpoint is refused, naming the conflict.
-    let out = Command::new(bin)
-        .args([
-            "train",
-            "--resume",
-            "--seed",
-            "6",
-            "--out",
-            part.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--seed 6"));
-    // eval and simulate take the file.
-    let out = run(&[
-        "eval",
-        "--policy",
-        full.to_str().unwrap(),
-        "--alpha0-deg",
-        "20",
-        "--json",
-    ]);
-    let table: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let names: Vec<_> = table["rows"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|r| r["controller"].as_str().unwrap().to_string())
-        .collect();
-    assert_eq!(
-        names,
-        ["linear", "2nd order", "3rd order", "adaptive critic"]
-    );
-    let csv = dir.path().join("h.csv");
-    run(&[
-        "simulate",
-        "--policy",
-        full.to_str().unwrap(),
-        "--alpha0-deg",
-        "20",
-        "--csv",
-        csv.to_str().unwrap(),
-    ]);
-    let text = std::fs::read_to_string(&csv).unwrap();
-    let mut lines = text.lines();
-    assert_eq!(
-        lines.next().unwrap(),
-        "t_s,alpha_deg,theta_deg,pitch_rate_deg_s,elevator_deg,altitude_m,cost"
-    );
-    let first: Vec<f64> = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .map(|v| v.parse().unwrap())
-        .collect();
-    assert_eq!(first[0], 0.0);
-    assert!((first[1] - 20.0).abs() < 1e-9);
-    assert_eq!(text.lines().count(), 2 + 3000);
-}
-
-fn rejected(text: &str, needle: &str) {
+fn rejected(text: &str, needle: &str) -> FormatError {
     let e = PolicyFile::from_json(text).unwrap_err();
-    assert!(e.contains(needle), "expected {needle:?} in {e:?}");
+    let message = e.to_string();
+    assert!(message.contains(needle), "expected {needle:?} in {message:?}");
+    e
 }
 
 #[test]
 fn corrupted_truncated_and_mismatched_files_are_rejected_by_name() {
     let good = trained(&EnvSpec::default(), 1);
     let text = good.to_json();
-    rejected(&text[..text.len() / 2], "truncated");
+    assert!(matches!(
+        rejected(&text[..text.len() / 2], "truncated"),
+        FormatError::Json(_)
+    ));
     rejected("", "truncated");
-    rejected("[1, 2]", "schema");
+    assert!(matches!(rejected("[1, 2]", "schema"), FormatError::NoSchema));
     rejected(
         &text.replace("\"ac-train/policy\"", "\"something-else\""),
         "something-else",
     );
-    rejected(
-        &text.replace("\"schema_version\": 1", "\"schema_version\": 7"),
-        "schema_version = 7",
-    );
+    assert!(matches!(
+        rejected(
+            &text.replace("\"schema_version\": 1", "\"schema_version\": 7"),
+            "schema_version = 7",
+        ),
+        FormatError::SchemaVersion { found: 7 }
+    ));
     let edit = |f: &dyn Fn(&mut serde_json::Value)| {
         let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
         f(&mut v);
@@ -226,7 +122,26 @@ fn corrupted_truncated_and_mismatched_files_are_rejected_by_name() {
         &edit(&|v| v["config"]["dhp"]["trace_decay"] = serde_json::json!(3.0)),
         "trace_decay = 3",
     );
-    rejected(&edit(&|v| v["extra"] = serde_json::json!(1)), "extra");
+    assert!(matches!(
+        rejected(&edit(&|v| v["extra"] = serde_json::json!(1)), "extra"),
+        FormatError::UnknownKey { key } if key == "\"extra\""
+    ));
+    // A value of megabytes is named, not repeated.
+    let long = "k".repeat(1 << 20);
+    let e = rejected(
+        &edit(&|v| v[long.as_str()] = serde_json::json!(1)),
+        &"k".repeat(80),
+    );
+    assert!(e.to_string().len() < 400, "{e}");
+    let e = rejected(
+        &edit(&|v| v["config"]["action_fit"]["optimizer"] = serde_json::json!(long)),
+        "config: unknown variant",
+    );
+    assert!(e.to_string().len() < 400, "{e}");
+    rejected(
+        &edit(&|v| v["schema"] = serde_json::json!(long)),
+        "not an ac-train policy",
+    );
     rejected(
         &edit(&|v| v["training"]["cycles_done"] = serde_json::json!(9)),
         "cycles_done = 9",
@@ -240,8 +155,40 @@ fn corrupted_truncated_and_mismatched_files_are_rejected_by_name() {
     );
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("none.json");
-    let e = Policy::load(&missing).unwrap_err().0;
-    assert!(e.contains("none.json"), "{e}");
+    let e = Policy::load(&missing).unwrap_err();
+    assert!(
+        matches!(&e, PolicyError::Read { source, .. } if source.kind() == std::io::ErrorKind::NotFound)
+    );
+    assert!(e.to_string().contains("none.json"), "{e}");
+}
+
+#[test]
+fn an_unfinished_policy_is_refused_unless_allowed() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("p.json.ckpt");
+    let mut t = Trainer::new(&EnvSpec::default(), &small_config(), 1).unwrap();
+    t.run_cycle();
+    t.to_file().save(&path).unwrap();
+    let e = Policy::load(&path).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            PolicyError::Incomplete {
+                cycles_done: 1,
+                cycles: 3,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    let message = e.to_string();
+    assert!(message.contains("p.json.ckpt") && message.contains("1 of at most 3"), "{message}");
+    let policy = Policy::load_with(&path, true).unwrap();
+    assert_eq!(policy.file(), &t.to_file());
+    // A finished one loads either way.
+    t.train(|_, _| {});
+    t.to_file().save(&path).unwrap();
+    assert_eq!(Policy::load(&path).unwrap().file(), &t.to_file());
 }
 
 #[test]

@@ -3,9 +3,13 @@
 //!
 //! ```text
 //! ac-train train [--env envs/F8Stall-v0.toml] [--config FILE] [--seed N] --out policy.json [--resume]
-//! ac-train eval --policy policy.json [--alpha0-deg 25.69,...] [--json]
-//! ac-train simulate --policy policy.json --alpha0-deg 35 --csv out.csv
+//! ac-train eval --policy policy.json [--alpha0-deg 25.69,...] [--json] [--allow-incomplete]
+//! ac-train simulate --policy policy.json --alpha0-deg 35 --csv out.csv [--allow-incomplete]
 //! ```
+//!
+//! Exit status: 0 done; 1 a file could not be written (a full disk, permissions);
+//! 2 a flag or an input file is wrong (clap's own usage errors are 2 as well); 3 another
+//! run holds the lock of the same `--out`.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -14,11 +18,12 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use ac_train::policy::write_atomically;
-use ac_train::{Policy, PolicyFile, TrainConfig, Trainer};
+use ac_train::run::{Run, RunError};
+use ac_train::store::{write_atomically, LockError};
+use ac_train::{ConfigError, Policy, PolicyError, TrainConfig};
 use f8_plant::protocol::simulate;
 use f8_plant::report::{protocol_table, TableOptions, PAPER_ALPHA0_DEG};
-use f8_plant::{classical, Controller, EnvSpec, PlantState};
+use f8_plant::{classical, Controller, EnvSpec, PlantState, SpecError};
 
 #[derive(Parser)]
 #[command(
@@ -43,10 +48,11 @@ enum Command {
         /// Seed of every random draw (0 when omitted).
         #[arg(long)]
         seed: Option<u64>,
-        /// The policy file, rewritten whole after every cycle.
+        /// The policy file, written when training is complete; until then the run
+        /// checkpoints to OUT.ckpt after every cycle and holds the lock OUT.lock.
         #[arg(long)]
         out: PathBuf,
-        /// Continue the interrupted run checkpointed in --out.
+        /// Continue the interrupted run from OUT.ckpt.
         #[arg(long)]
         resume: bool,
     },
@@ -60,6 +66,9 @@ enum Command {
         /// JSON instead of the human-readable table.
         #[arg(long)]
         json: bool,
+        /// Fly a policy whose training is not complete (a checkpoint) instead of refusing.
+        #[arg(long)]
+        allow_incomplete: bool,
     },
     /// Fly the policy from one initial state and write the time history.
     Simulate {
@@ -74,7 +83,63 @@ enum Command {
         /// Columns t_s, alpha_deg, theta_deg, pitch_rate_deg_s, elevator_deg, altitude_m, cost.
         #[arg(long)]
         csv: PathBuf,
+        /// Fly a policy whose training is not complete (a checkpoint) instead of refusing.
+        #[arg(long)]
+        allow_incomplete: bool,
     },
+}
+
+/// Everything the commands can fail with, and the exit status of each.
+#[derive(Debug, thiserror::Error)]
+enum CliError {
+    #[error(transparent)]
+    Run(#[from] RunError),
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+    #[error("{flag} {value}: {rule}")]
+    Flag {
+        flag: &'static str,
+        value: f64,
+        rule: &'static str,
+    },
+    /// `--resume` with a flag that contradicts the checkpoint.
+    #[error("--resume: {flag} {given} but {} was started with {recorded}", checkpoint.display())]
+    ResumeConflict {
+        flag: &'static str,
+        given: String,
+        checkpoint: PathBuf,
+        recorded: String,
+    },
+    #[error("cannot write {}: {source}", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+const EXIT_WRITE: u8 = 1;
+const EXIT_INPUT: u8 = 2;
+const EXIT_LOCKED: u8 = 3;
+
+impl CliError {
+    fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Run(RunError::Lock(LockError::Held { .. })) => EXIT_LOCKED,
+            CliError::Run(
+                RunError::Lock(LockError::Io { .. })
+                | RunError::Policy(PolicyError::Write { .. })
+                | RunError::RemoveCheckpoint { .. },
+            )
+            | CliError::Policy(PolicyError::Write { .. })
+            | CliError::Write { .. } => EXIT_WRITE,
+            _ => EXIT_INPUT,
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -90,20 +155,27 @@ fn main() -> ExitCode {
             policy,
             alpha0_deg,
             json,
-        } => eval(&policy, &alpha0_deg, json),
+            allow_incomplete,
+        } => eval(&policy, &alpha0_deg, json, allow_incomplete),
         Command::Simulate {
             policy,
             alpha0_deg,
             theta0_deg,
             pitch_rate0_deg_s,
             csv,
-        } => simulate_to_csv(&policy, [alpha0_deg, theta0_deg, pitch_rate0_deg_s], &csv),
+            allow_incomplete,
+        } => simulate_to_csv(
+            &policy,
+            [alpha0_deg, theta0_deg, pitch_rate0_deg_s],
+            &csv,
+            allow_incomplete,
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
-            ExitCode::from(2)
+            ExitCode::from(e.exit_code())
         }
     }
 }
@@ -114,43 +186,60 @@ fn train(
     seed: Option<u64>,
     out: &Path,
     resume: bool,
-) -> Result<(), String> {
-    let spec = env.map(EnvSpec::from_path).transpose().map_err(|e| e.0)?;
+) -> Result<(), CliError> {
+    let spec = env.map(EnvSpec::from_path).transpose()?;
     let config = config_path.map(TrainConfig::from_path).transpose()?;
+    let mut run = Run::open(out)?;
     let mut trainer = if resume {
-        let file = PolicyFile::load(out).map_err(|e| format!("--resume: {e}"))?;
-        if let Some(spec) = &spec {
-            if *spec != file.spec {
-                return Err(format!(
-                    "--resume: --env {} is not the spec {:?} the checkpoint {} was trained for",
-                    env.unwrap().display(),
-                    file.spec.id,
-                    out.display()
+        let trainer = run.resume()?;
+        let checkpoint = run.files().checkpoint.clone();
+        let conflict = |flag, given: String, recorded: String| CliError::ResumeConflict {
+            flag,
+            given,
+            checkpoint: checkpoint.clone(),
+            recorded,
+        };
+        if let (Some(path), Some(spec)) = (env, &spec) {
+            if *spec != trainer.spec {
+                return Err(conflict(
+                    "--env",
+                    path.display().to_string(),
+                    format!("the spec {:?}", trainer.spec.id),
                 ));
             }
         }
-        if config.is_some_and(|c| c != file.config) {
-            return Err(format!(
-                "--resume: --config {} differs from the configuration in {}",
-                config_path.unwrap().display(),
-                out.display()
+        if let (Some(path), Some(config)) = (config_path, config) {
+            if config != trainer.config {
+                return Err(conflict(
+                    "--config",
+                    path.display().to_string(),
+                    "another configuration".into(),
+                ));
+            }
+        }
+        if let Some(seed) = seed.filter(|&s| s != trainer.seed) {
+            return Err(conflict(
+                "--seed",
+                seed.to_string(),
+                format!("seed {}", trainer.seed),
             ));
         }
-        if let Some(seed) = seed.filter(|&s| s != file.seed) {
-            return Err(format!(
-                "--resume: --seed {seed} but {} was started with seed {}",
-                out.display(),
-                file.seed
-            ));
-        }
-        Trainer::from_file(file).map_err(|e| format!("--resume: {}: {e}", out.display()))?
-    } else {
-        let spec = spec.unwrap_or_default();
-        let trainer = Trainer::new(&spec, &config.unwrap_or_default(), seed.unwrap_or(0))?;
-        trainer.to_file().save(out).map_err(|e| e.0)?;
         trainer
+    } else {
+        if run.files().checkpoint.exists() {
+            eprintln!(
+                "warning: {}: discarding the checkpoint of an interrupted run (--resume \
+                 continues one)",
+                run.files().checkpoint.display()
+            );
+        }
+        run.start(
+            &spec.unwrap_or_default(),
+            &config.unwrap_or_default(),
+            seed.unwrap_or(0),
+        )?
     };
-    if trainer.is_complete() {
+    if trainer.is_complete() && !run.files().checkpoint.exists() {
         println!(
             "{}: training already complete ({} cycles)",
             out.display(),
@@ -166,8 +255,7 @@ fn train(
             .progress_chars("=> "),
     );
     bar.set_position(trainer.training.cycles_done as u64);
-    let mut save_error = None;
-    trainer.train(|t, r| {
+    let result = run.train(&mut trainer, |_, r| {
         bar.set_position(r.cycle as u64);
         let envelope = r.envelope_deg.map_or("-".into(), |e| format!("{e:.2} deg"));
         bar.set_message(format!(
@@ -176,14 +264,9 @@ fn train(
             r.critic_residual,
             100.0 * r.recoverable_fraction
         ));
-        if save_error.is_none() {
-            save_error = t.to_file().save(out).err();
-        }
     });
     bar.finish();
-    if let Some(e) = save_error {
-        return Err(e.0);
-    }
+    result?;
     let last = trainer.training.history.last();
     println!(
         "{}: {} cycles, last action residual {:.4} deg, critic residual {:.4}",
@@ -195,20 +278,31 @@ fn train(
     Ok(())
 }
 
-fn eval(path: &Path, alpha0_deg: &[f64], json: bool) -> Result<(), String> {
-    if let Some(bad) = alpha0_deg
-        .iter()
-        .find(|a| !(a.is_finite() && **a >= 0.0 && **a < 90.0))
-    {
-        return Err(format!("--alpha0-deg {bad}: must be in [0, 90)"));
-    }
-    let policy = Policy::load(path).map_err(|e| e.0)?;
+/// The policy at `path`; with `allow_incomplete` an unfinished one too, said aloud.
+fn load_policy(path: &Path, allow_incomplete: bool) -> Result<Policy, PolicyError> {
+    let policy = Policy::load_with(path, allow_incomplete)?;
     if !policy.file().training.complete {
         eprintln!(
-            "warning: {}: training is not complete (resume it with train --resume)",
+            "warning: {}: training is not complete, flying the policy as it stands \
+             (train --resume finishes it)",
             path.display()
         );
     }
+    Ok(policy)
+}
+
+fn eval(path: &Path, alpha0_deg: &[f64], json: bool, allow_incomplete: bool) -> Result<(), CliError> {
+    if let Some(&value) = alpha0_deg
+        .iter()
+        .find(|a| !(a.is_finite() && **a >= 0.0 && **a < 90.0))
+    {
+        return Err(CliError::Flag {
+            flag: "--alpha0-deg",
+            value,
+            rule: "must be in [0, 90)",
+        });
+    }
+    let policy = load_policy(path, allow_incomplete)?;
     let spec = policy.spec().clone();
     let mut controllers: Vec<Box<dyn Controller>> = classical();
     controllers.push(Box::new(policy));
@@ -231,18 +325,25 @@ fn eval(path: &Path, alpha0_deg: &[f64], json: bool) -> Result<(), String> {
     Ok(())
 }
 
-fn simulate_to_csv(path: &Path, initial_deg: [f64; 3], csv: &Path) -> Result<(), String> {
-    for (name, v) in ["--alpha0-deg", "--theta0-deg", "--pitch-rate0-deg-s"]
-        .iter()
+fn simulate_to_csv(
+    path: &Path,
+    initial_deg: [f64; 3],
+    csv: &Path,
+    allow_incomplete: bool,
+) -> Result<(), CliError> {
+    for (flag, value) in ["--alpha0-deg", "--theta0-deg", "--pitch-rate0-deg-s"]
+        .into_iter()
         .zip(initial_deg)
     {
-        if !(v.is_finite() && v.abs() < 90.0) {
-            return Err(format!(
-                "{name} {v}: must be a finite number of magnitude below 90"
-            ));
+        if !(value.is_finite() && value.abs() < 90.0) {
+            return Err(CliError::Flag {
+                flag,
+                value,
+                rule: "must be a finite number of magnitude below 90",
+            });
         }
     }
-    let policy = Policy::load(path).map_err(|e| e.0)?;
+    let policy = load_policy(path, allow_incomplete)?;
     let spec = policy.spec().clone();
     let [a, t, q] = initial_deg.map(f64::to_radians);
     let initial = PlantState::new(a, t, q, 0.0);
@@ -262,8 +363,10 @@ fn simulate_to_csv(path: &Path, initial_deg: [f64; 3], csv: &Path) -> Result<(),
             s.cost
         );
     }
-    write_atomically(csv, text.as_bytes())
-        .map_err(|e| format!("cannot write {}: {e}", csv.display()))?;
+    write_atomically(csv, text.as_bytes()).map_err(|source| CliError::Write {
+        path: csv.to_path_buf(),
+        source,
+    })?;
     println!(
         "{}: {} samples; recovered {}, J = {:.4}, recovery time {}, peak alpha {:.2} deg, peak elevator {:.2} deg",
         csv.display(),
