@@ -4,27 +4,10 @@
 
 mod common;
 
-use std::cell::Cell;
-use std::io::{self, Write};
-use std::path::Path;
-use std::rc::Rc;
-
-use ac_train::run::Writer;
-use ac_train::store::{write_atomically_with, LockError};
+use ac_train::store::LockError;
 use ac_train::{PolicyError, PolicyFile, Run, RunError};
-use common::{small_config, trained};
+use common::{filling_disk, names_in, small_config, trained, ENOSPC};
 use f8_plant::EnvSpec;
-
-const ENOSPC: i32 = 28;
-
-fn names_in(dir: &Path) -> Vec<String> {
-    let mut names: Vec<_> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().into_string().unwrap())
-        .collect();
-    names.sort();
-    names
-}
 
 #[test]
 fn the_checkpoint_sits_beside_the_policy_until_the_policy_is_complete() {
@@ -49,25 +32,6 @@ fn the_checkpoint_sits_beside_the_policy_until_the_policy_is_complete() {
         trained(&EnvSpec::default(), 9).to_json()
     );
     assert_eq!(names_in(out.parent().unwrap()), ["p.json", "p.json.lock"]);
-}
-
-/// `write_atomically` whose writes fail with ENOSPC, half-way through the file, from
-/// the `fail_from`-th call on: a disk that fills up.
-fn filling_disk(fail_from: usize) -> (Writer, Rc<Cell<usize>>) {
-    let calls = Rc::new(Cell::new(0));
-    let counter = calls.clone();
-    let writer: Writer = Box::new(move |path, bytes| {
-        counter.set(counter.get() + 1);
-        let full = counter.get() >= fail_from;
-        write_atomically_with(path, |f| {
-            if full {
-                f.write_all(&bytes[..bytes.len() / 2])?;
-                return Err(io::Error::from_raw_os_error(ENOSPC));
-            }
-            f.write_all(bytes)
-        })
-    });
-    (writer, calls)
 }
 
 #[test]

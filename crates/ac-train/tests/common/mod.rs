@@ -2,8 +2,17 @@
 
 #![allow(dead_code)] // each test binary uses its own part
 
+use std::cell::Cell;
+use std::io::{self, Write};
+use std::path::Path;
+use std::rc::Rc;
+
+use ac_train::run::Writer;
+use ac_train::store::write_atomically_with;
 use ac_train::{PolicyFile, TrainConfig, Trainer};
 use f8_plant::EnvSpec;
+
+pub const ENOSPC: i32 = 28;
 
 /// A few short trajectories, three cycles: a second or so in a debug build.
 pub fn small_config() -> TrainConfig {
@@ -23,3 +32,33 @@ pub fn trained(spec: &EnvSpec, seed: u64) -> PolicyFile {
     t.train(|_, _| {});
     t.to_file()
 }
+
+/// The names in a folder, sorted.
+pub fn names_in(dir: &Path) -> Vec<String> {
+    let mut names: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    names.sort();
+    names
+}
+
+/// `write_atomically` whose writes fail with ENOSPC, half-way through the file, from
+/// the `fail_from`-th call on: a disk that fills up.
+pub fn filling_disk(fail_from: usize) -> (Writer, Rc<Cell<usize>>) {
+    let calls = Rc::new(Cell::new(0));
+    let counter = calls.clone();
+    let writer: Writer = Box::new(move |path, bytes| {
+        counter.set(counter.get() + 1);
+        let full = counter.get() >= fail_from;
+        write_atomically_with(path, |f| {
+            if full {
+                f.write_all(&bytes[..bytes.len() / 2])?;
+                return Err(io::Error::from_raw_os_error(ENOSPC));
+            }
+            f.write_all(bytes)
+        })
+    });
+    (writer, calls)
+}
+
