@@ -41,3 +41,10 @@ test: lint test-rust test-python
 
 bench:
 	cargo bench -p f8-plant
+
+# The parsers of user files (policy, training config, env spec) fed random and mutated
+# inputs: FUZZ_CASES per parser (tests/fuzz.rs in ac-train; stable Rust, no cargo-fuzz).
+FUZZ_CASES ?= 20000
+.PHONY: fuzz
+fuzz:
+	AC_TRAIN_FUZZ_CASES=$(FUZZ_CASES) cargo test -p ac-train --release --test fuzz -- --nocapture

@@ -192,7 +192,11 @@ pub enum ConfigError {
 }
 
 impl ConfigError {
-    pub(crate) fn invalid(key: impl Into<String>, value: impl fmt::Debug, rule: &'static str) -> Self {
+    pub(crate) fn invalid(
+        key: impl Into<String>,
+        value: impl fmt::Debug,
+        rule: &'static str,
+    ) -> Self {
         ConfigError::Invalid {
             key: key.into(),
             value: format!("{value:?}"),
@@ -205,7 +209,11 @@ fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(ConfigError::invalid(key, v, "must be a positive finite number"))
+        Err(ConfigError::invalid(
+            key,
+            v,
+            "must be a positive finite number",
+        ))
     }
 }
 
@@ -325,12 +333,27 @@ mod tests {
             ConfigError::Invalid { key, value, .. } if key == "dhp.trace_decay" && value == "1.5"
         ));
         for (text, needle) in [
-            ("[dhp]\ntrace_decay = 1.5\n", "dhp.trace_decay = 1.5: must be in [0, 1]"),
-            ("[dhp]\ncycels = 3\n", "line 2, column 1: unknown field `cycels`"),
-            ("[network]\naction_hidden = [0, 4]\n", "network.action_hidden = [0, 4]"),
+            (
+                "[dhp]\ntrace_decay = 1.5\n",
+                "dhp.trace_decay = 1.5: must be in [0, 1]",
+            ),
+            (
+                "[dhp]\ncycels = 3\n",
+                "line 2, column 1: unknown field `cycels`",
+            ),
+            (
+                "[network]\naction_hidden = [0, 4]\n",
+                "network.action_hidden = [0, 4]",
+            ),
             ("[action_fit]\noptimizer = \"sgd\"\n", "sgd"),
-            ("[sampling]\nrollout_s = -1.0\n", "sampling.rollout_s = -1.0"),
-            ("[critic_fit]\nadam_batch_size = 0\n", "critic_fit.adam_batch_size = 0"),
+            (
+                "[sampling]\nrollout_s = -1.0\n",
+                "sampling.rollout_s = -1.0",
+            ),
+            (
+                "[critic_fit]\nadam_batch_size = 0\n",
+                "critic_fit.adam_batch_size = 0",
+            ),
         ] {
             let e = err(text).to_string();
             assert!(e.contains(needle), "{needle:?} not in {e:?}");
@@ -354,10 +377,17 @@ mod tests {
         let path = dir.path().join("bad.toml");
         std::fs::write(&path, "[dhp]\ncycles = 0.5\n").unwrap();
         let e = TrainConfig::from_path(&path).unwrap_err();
-        assert!(matches!(&e, ConfigError::InFile { source, .. } if matches!(**source, ConfigError::Syntax(_))));
-        assert!(e.to_string().starts_with(&path.display().to_string()), "{e}");
+        assert!(
+            matches!(&e, ConfigError::InFile { source, .. } if matches!(**source, ConfigError::Syntax(_)))
+        );
+        assert!(
+            e.to_string().starts_with(&path.display().to_string()),
+            "{e}"
+        );
         let e = TrainConfig::from_path(&dir.path().join("none.toml")).unwrap_err();
-        assert!(matches!(&e, ConfigError::Read { source, .. } if source.kind() == std::io::ErrorKind::NotFound));
+        assert!(
+            matches!(&e, ConfigError::Read { source, .. } if source.kind() == std::io::ErrorKind::NotFound)
+        );
         assert!(e.to_string().contains("none.toml"), "{e}");
     }
 }

@@ -603,16 +603,27 @@ mod tests {
         n.weights[5] = f64::NAN;
         assert!(matches!(
             n.validate(),
-            Err(NetworkError::NotFinite { name: "weights", index: 5, .. })
+            Err(NetworkError::NotFinite {
+                name: "weights",
+                index: 5,
+                ..
+            })
         ));
         let mut n = net([3, 4, 4, 1], Origin::Flat);
         n.input_scale[1] = 0.0;
-        assert!(n.validate().unwrap_err().to_string().contains("input_scale[1] = 0"));
+        assert!(n
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("input_scale[1] = 0"));
         let mut n = net([3, 4, 4, 1], Origin::Flat);
         n.sizes = [3, usize::MAX, usize::MAX, 1];
         assert_eq!(
             n.validate(),
-            Err(NetworkError::LayerWidth { sizes: n.sizes, layer: 1 })
+            Err(NetworkError::LayerWidth {
+                sizes: n.sizes,
+                layer: 1
+            })
         );
     }
 }

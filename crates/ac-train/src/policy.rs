@@ -323,7 +323,10 @@ impl Policy {
 
     /// [`Policy::load`], or with `allow_incomplete` the policy of an unfinished run as it
     /// stands.
-    pub fn load_with(path: impl AsRef<Path>, allow_incomplete: bool) -> Result<Policy, PolicyError> {
+    pub fn load_with(
+        path: impl AsRef<Path>,
+        allow_incomplete: bool,
+    ) -> Result<Policy, PolicyError> {
         let path = path.as_ref();
         let file = PolicyFile::load(path)?;
         if !(allow_incomplete || file.training.complete) {

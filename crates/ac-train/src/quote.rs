@@ -89,9 +89,14 @@ mod tests {
         let m = cut_quoted(&format!("unknown field `{long}`, expected one of `cycles`"));
         assert_eq!(
             m,
-            format!("unknown field `{}...`, expected one of `cycles`", "x".repeat(80))
+            format!(
+                "unknown field `{}...`, expected one of `cycles`",
+                "x".repeat(80)
+            )
         );
-        let m = cut_quoted(&format!("invalid value: string \"{long}\\\"{long}\" at line 1"));
+        let m = cut_quoted(&format!(
+            "invalid value: string \"{long}\\\"{long}\" at line 1"
+        ));
         assert!(m.ends_with("...\" at line 1"), "{m}");
         assert!(m.len() < 120, "{m}");
     }

@@ -88,7 +88,9 @@ pub fn remove_stale_temporaries(target: &Path) -> io::Result<usize> {
         let is_ours = name
             .strip_prefix(&prefix)
             .and_then(|rest| rest.strip_suffix(TMP_SUFFIX))
-            .is_some_and(|r| r.len() == TMP_RANDOM_CHARS && r.bytes().all(|b| b.is_ascii_alphanumeric()));
+            .is_some_and(|r| {
+                r.len() == TMP_RANDOM_CHARS && r.bytes().all(|b| b.is_ascii_alphanumeric())
+            });
         if is_ours && entry.file_type()?.is_file() {
             std::fs::remove_file(entry.path())?;
             removed += 1;
@@ -209,7 +211,12 @@ mod tests {
     fn stale_temporaries_of_the_target_only_are_removed() {
         let dir = tempfile::tempdir().unwrap();
         let target = dir.path().join("p.json");
-        for name in [".p.json.aB3xY9.tmp", ".p.json.ckpt.aB3xY9.tmp", ".p.json.x.tmp", "p.json"] {
+        for name in [
+            ".p.json.aB3xY9.tmp",
+            ".p.json.ckpt.aB3xY9.tmp",
+            ".p.json.x.tmp",
+            "p.json",
+        ] {
             std::fs::write(dir.path().join(name), "").unwrap();
         }
         assert_eq!(remove_stale_temporaries(&target).unwrap(), 1);

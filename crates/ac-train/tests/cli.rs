@@ -61,7 +61,15 @@ fn the_binary_resumes_a_checkpoint_bit_identically() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = small_config_file(dir.path());
     let full = dir.path().join("full.json");
-    succeeds(&["train", "--config", s(&cfg), "--seed", "5", "--out", s(&full)]);
+    succeeds(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--seed",
+        "5",
+        "--out",
+        s(&full),
+    ]);
     // Finished: the policy and the lock, no checkpoint.
     assert_eq!(
         names_in(dir.path()),
@@ -80,7 +88,15 @@ fn the_binary_resumes_a_checkpoint_bit_identically() {
     assert!(e.contains("--seed 6") && e.contains("seed 5"), "{e}");
     // A fresh run over an interrupted one says what it discards.
     checkpoint_after(1, 5, &dir.path().join("part.json.ckpt"));
-    let out = succeeds(&["train", "--config", s(&cfg), "--seed", "5", "--out", s(&part)]);
+    let out = succeeds(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--seed",
+        "5",
+        "--out",
+        s(&part),
+    ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("discarding the checkpoint"), "{stderr}");
     assert_eq!(std::fs::read(&part).unwrap(), std::fs::read(&full).unwrap());
@@ -137,10 +153,21 @@ fn an_unfinished_policy_is_flown_only_when_allowed() {
     checkpoint_after(1, 2, &ckpt);
     for cmd in [
         &["eval", "--policy", s(&ckpt), "--alpha0-deg", "20"][..],
-        &["simulate", "--policy", s(&ckpt), "--alpha0-deg", "20", "--csv", "-"][..],
+        &[
+            "simulate",
+            "--policy",
+            s(&ckpt),
+            "--alpha0-deg",
+            "20",
+            "--csv",
+            "-",
+        ][..],
     ] {
         let e = fails(cmd, 2);
-        assert!(e.contains("p.json.ckpt") && e.contains("not complete"), "{e}");
+        assert!(
+            e.contains("p.json.ckpt") && e.contains("not complete"),
+            "{e}"
+        );
     }
     let out = succeeds(&[
         "eval",
@@ -151,7 +178,10 @@ fn an_unfinished_policy_is_flown_only_when_allowed() {
         "--allow-incomplete",
     ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("warning") && stderr.contains("not complete"), "{stderr}");
+    assert!(
+        stderr.contains("warning") && stderr.contains("not complete"),
+        "{stderr}"
+    );
     assert!(String::from_utf8_lossy(&out.stdout).contains("adaptive critic"));
 }
 
@@ -162,12 +192,21 @@ fn exit_statuses_tell_input_write_and_lock_failures_apart() {
     // 2: a flag or an input file is wrong.
     let bad = d.join("bad.toml");
     std::fs::write(&bad, "[dhp]\ntrace_decay = 1.5\n").unwrap();
-    let e = fails(&["train", "--config", s(&bad), "--out", s(&d.join("a.json"))], 2);
-    assert!(e.contains("bad.toml") && e.contains("dhp.trace_decay = 1.5"), "{e}");
+    let e = fails(
+        &["train", "--config", s(&bad), "--out", s(&d.join("a.json"))],
+        2,
+    );
+    assert!(
+        e.contains("bad.toml") && e.contains("dhp.trace_decay = 1.5"),
+        "{e}"
+    );
     let e = fails(&["eval", "--policy", s(&d.join("none.json"))], 2);
     assert!(e.contains("none.json"), "{e}");
     let e = fails(&["train", "--resume", "--out", s(&d.join("none.json"))], 2);
-    assert!(e.contains("nothing to resume") && e.contains("none.json.ckpt"), "{e}");
+    assert!(
+        e.contains("nothing to resume") && e.contains("none.json.ckpt"),
+        "{e}"
+    );
     let e = fails(&["eval", "--policy", "x", "--alpha0-deg", "95"], 2);
     assert!(e.contains("--alpha0-deg 95"), "{e}");
     fails(&["train", "--no-such-flag"], 2);
@@ -176,7 +215,10 @@ fn exit_statuses_tell_input_write_and_lock_failures_apart() {
     let lock = RunLock::acquire(&d.join("locked.json.lock")).unwrap();
     let e = fails(&["train", "--out", s(&out)], 3);
     assert!(e.contains("locked.json.lock"), "{e}");
-    assert!(e.contains(&format!("process {}", std::process::id())), "{e}");
+    assert!(
+        e.contains(&format!("process {}", std::process::id())),
+        "{e}"
+    );
     assert!(!d.join("locked.json.ckpt").exists());
     drop(lock);
     let e = fails(&["eval", "--policy", "x", "--alpha0-deg", "20"], 2);
@@ -188,7 +230,15 @@ fn exit_statuses_tell_input_write_and_lock_failures_apart() {
     trained(&EnvSpec::default(), 5).save(&full).unwrap();
     let csv = d.join("file/h.csv");
     let e = fails(
-        &["simulate", "--policy", s(&full), "--alpha0-deg", "20", "--csv", s(&csv)],
+        &[
+            "simulate",
+            "--policy",
+            s(&full),
+            "--alpha0-deg",
+            "20",
+            "--csv",
+            s(&csv),
+        ],
         1,
     );
     assert!(e.contains("cannot write") && e.contains("h.csv"), "{e}");
@@ -246,7 +296,10 @@ fn a_full_disk_stops_training_with_status_1_and_the_checkpoint_whole() {
         let e = run.train(&mut trainer, |_, _| {}).unwrap_err();
         assert!(matches!(e, RunError::Policy(_)), "{e:?}");
         assert!(e.to_string().contains("No space left on device"), "{e}");
-        assert_eq!(trainer.training.cycles_done, 2, "stopped at the failed write");
+        assert_eq!(
+            trainer.training.cycles_done, 2,
+            "stopped at the failed write"
+        );
         assert_eq!(std::fs::read(disk.join("p.json.ckpt")).unwrap(), before);
         drop(run);
         let mut run = Run::open(&out).unwrap();
@@ -261,7 +314,10 @@ fn a_full_disk_stops_training_with_status_1_and_the_checkpoint_whole() {
     let before = std::fs::read(&ckpt).unwrap();
     fill(&disk.join("filler"));
     let e = fails(&["train", "--resume", "--out", s(&out)], 1);
-    assert!(e.contains("No space left on device") && e.contains("p.json.ckpt"), "{e}");
+    assert!(
+        e.contains("No space left on device") && e.contains("p.json.ckpt"),
+        "{e}"
+    );
     assert!(!e.contains("cycles, last action residual"), "{e}");
     // The checkpoint before the failure is whole; no policy, no temporary file.
     assert_eq!(std::fs::read(&ckpt).unwrap(), before);

@@ -70,7 +70,10 @@ fn resumed_run_ends_where_an_uninterrupted_one_does() {
 fn rejected(text: &str, needle: &str) -> FormatError {
     let e = PolicyFile::from_json(text).unwrap_err();
     let message = e.to_string();
-    assert!(message.contains(needle), "expected {needle:?} in {message:?}");
+    assert!(
+        message.contains(needle),
+        "expected {needle:?} in {message:?}"
+    );
     e
 }
 
@@ -83,7 +86,10 @@ fn corrupted_truncated_and_mismatched_files_are_rejected_by_name() {
         FormatError::Json(_)
     ));
     rejected("", "truncated");
-    assert!(matches!(rejected("[1, 2]", "schema"), FormatError::NoSchema));
+    assert!(matches!(
+        rejected("[1, 2]", "schema"),
+        FormatError::NoSchema
+    ));
     rejected(
         &text.replace("\"ac-train/policy\"", "\"something-else\""),
         "something-else",
@@ -182,7 +188,10 @@ fn an_unfinished_policy_is_refused_unless_allowed() {
         "{e:?}"
     );
     let message = e.to_string();
-    assert!(message.contains("p.json.ckpt") && message.contains("1 of at most 3"), "{message}");
+    assert!(
+        message.contains("p.json.ckpt") && message.contains("1 of at most 3"),
+        "{message}"
+    );
     let policy = Policy::load_with(&path, true).unwrap();
     assert_eq!(policy.file(), &t.to_file());
     // A finished one loads either way.

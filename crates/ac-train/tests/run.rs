@@ -73,7 +73,11 @@ fn a_failed_write_stops_the_run_at_once_and_a_resume_loses_nothing() {
         let mut run = Run::open(&out).unwrap();
         let mut trainer = run.resume().unwrap();
         run.train(&mut trainer, |_, _| {}).unwrap();
-        assert_eq!(std::fs::read_to_string(&out).unwrap(), expected, "fail_from {fail_from}");
+        assert_eq!(
+            std::fs::read_to_string(&out).unwrap(),
+            expected,
+            "fail_from {fail_from}"
+        );
         assert_eq!(names_in(dir.path()), ["p.json", "p.json.lock"]);
     }
 }
@@ -102,7 +106,10 @@ fn resume_takes_the_checkpoint_then_an_old_style_policy_file() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("p.json");
     let run = Run::open(&out).unwrap();
-    assert!(matches!(run.resume(), Err(RunError::NothingToResume { .. })));
+    assert!(matches!(
+        run.resume(),
+        Err(RunError::NothingToResume { .. })
+    ));
     // A build before the checkpoint file kept an unfinished run in the policy file.
     let mut t = ac_train::Trainer::new(&EnvSpec::default(), &small_config(), 4).unwrap();
     t.run_cycle();
@@ -116,7 +123,10 @@ fn resume_takes_the_checkpoint_then_an_old_style_policy_file() {
     // A corrupted checkpoint is named, not skipped.
     std::fs::write(&run.files().checkpoint, "{\"schema\": ").unwrap();
     let e = run.resume().err().unwrap();
-    assert!(matches!(e, RunError::Policy(PolicyError::Invalid { .. })), "{e:?}");
+    assert!(
+        matches!(e, RunError::Policy(PolicyError::Invalid { .. })),
+        "{e:?}"
+    );
     assert!(e.to_string().contains("p.json.ckpt"), "{e}");
 }
 

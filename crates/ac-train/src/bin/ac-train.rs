@@ -291,7 +291,12 @@ fn load_policy(path: &Path, allow_incomplete: bool) -> Result<Policy, PolicyErro
     Ok(policy)
 }
 
-fn eval(path: &Path, alpha0_deg: &[f64], json: bool, allow_incomplete: bool) -> Result<(), CliError> {
+fn eval(
+    path: &Path,
+    alpha0_deg: &[f64],
+    json: bool,
+    allow_incomplete: bool,
+) -> Result<(), CliError> {
     if let Some(&value) = alpha0_deg
         .iter()
         .find(|a| !(a.is_finite() && **a >= 0.0 && **a < 90.0))

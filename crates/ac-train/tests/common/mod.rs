@@ -61,4 +61,3 @@ pub fn filling_disk(fail_from: usize) -> (Writer, Rc<Cell<usize>>) {
     });
     (writer, calls)
 }
-
