@@ -54,7 +54,7 @@ pub enum PolicyError {
     Invalid {
         path: PathBuf,
         #[source]
-        source: FormatError,
+        source: Box<FormatError>,
     },
     /// A checkpoint (or a file of an interrupted run): its policy is not the trained one.
     #[error(
@@ -291,7 +291,7 @@ impl PolicyFile {
         })?;
         PolicyFile::from_json(&text).map_err(|source| PolicyError::Invalid {
             path: path.to_path_buf(),
-            source,
+            source: Box::new(source),
         })
     }
 

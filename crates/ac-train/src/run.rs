@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use f8_plant::EnvSpec;
 
 use crate::config::TrainConfig;
-use crate::policy::{CycleRecord, FormatError, PolicyError, PolicyFile};
+use crate::policy::{CycleRecord, PolicyError, PolicyFile};
 use crate::store::{self, LockError, RunLock};
 use crate::train::{TrainError, Trainer};
 
@@ -55,12 +55,6 @@ pub enum RunError {
     Policy(#[from] PolicyError),
     #[error(transparent)]
     Train(#[from] TrainError),
-    #[error("{}: {source}", path.display())]
-    Resume {
-        path: PathBuf,
-        #[source]
-        source: FormatError,
-    },
     #[error(
         "nothing to resume: neither a checkpoint {} nor a policy {} exists",
         files.checkpoint.display(),
@@ -105,7 +99,7 @@ impl Run {
         Ok(Run {
             files,
             lock,
-            write: Box::new(|path, bytes| store::write_atomically(path, bytes)),
+            write: Box::new(store::write_atomically),
         })
     }
 
@@ -155,7 +149,12 @@ impl Run {
     /// The trainer of [`Run::resume_from`].
     pub fn resume(&self) -> Result<Trainer, RunError> {
         let (path, file) = self.resume_from()?;
-        Trainer::from_file(file).map_err(|source| RunError::Resume { path, source })
+        Trainer::from_file(file).map_err(|source| {
+            RunError::Policy(PolicyError::Invalid {
+                path,
+                source: Box::new(source),
+            })
+        })
     }
 
     /// Cycles until complete, a checkpoint after each; then the policy file, and the

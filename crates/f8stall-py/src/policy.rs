@@ -12,16 +12,19 @@ use crate::spec::Spec;
 
 /// `(controller, spec)` of the policy file at `path`; a missing file raises
 /// `FileNotFoundError`, a malformed, truncated or mismatched one `ValueError` naming
-/// the problem.
+/// the problem, and so does an unfinished run's (a checkpoint) unless
+/// `allow_incomplete`.
 #[pyfunction]
-pub fn load_policy(path: PathBuf) -> PyResult<(NativeController, Spec)> {
+#[pyo3(signature = (path, allow_incomplete = false))]
+pub fn load_policy(path: PathBuf, allow_incomplete: bool) -> PyResult<(NativeController, Spec)> {
     if !path.exists() {
         return Err(PyFileNotFoundError::new_err(format!(
             "no policy file at {}",
             path.display()
         )));
     }
-    let policy = ac_train::Policy::load(&path).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let policy = ac_train::Policy::load_with(&path, allow_incomplete)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
     let spec = Spec {
         inner: policy.spec().clone(),
     };
