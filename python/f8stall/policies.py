@@ -101,11 +101,13 @@ class AdaptiveCriticPolicy(NativePolicy):
     """The adaptive critic's trained action network, from an ``ac-train`` policy file.
 
     ``spec`` is the env spec it was trained for (``spec.id`` the Gymnasium id to fly it
-    on); the network runs in Rust, clipped to that spec's elevator limit.
+    on); the network runs in Rust, clipped to that spec's elevator limit. A file whose
+    training is not complete (a run's ``.ckpt`` checkpoint, or the file of a run that
+    stopped early) is refused unless ``allow_incomplete``.
     """
 
-    def __init__(self, path: str | os.PathLike[str]):
-        controller, spec = _load_policy(os.fspath(path))
+    def __init__(self, path: str | os.PathLike[str], *, allow_incomplete: bool = False):
+        controller, spec = _load_policy(os.fspath(path), allow_incomplete)
         self.path = os.fspath(path)
         self.spec: Spec = spec
         super().__init__(controller, spec.elevator_limit_deg)
@@ -115,8 +117,12 @@ class AdaptiveCriticPolicy(NativePolicy):
         return self.spec.id
 
 
-def load_policy(path: str | os.PathLike[str]) -> AdaptiveCriticPolicy:
+def load_policy(
+    path: str | os.PathLike[str], *, allow_incomplete: bool = False
+) -> AdaptiveCriticPolicy:
     """The policy of an ``ac-train train --out FILE`` run, with the same ``predict`` as
     the classical laws. A missing file raises ``FileNotFoundError``; a malformed,
-    truncated or mismatched one ``ValueError`` naming the problem."""
-    return AdaptiveCriticPolicy(path)
+    truncated or mismatched one ``ValueError`` naming the problem, and so does one whose
+    training is not complete (``FILE.ckpt`` of an interrupted run) unless
+    ``allow_incomplete=True``."""
+    return AdaptiveCriticPolicy(path, allow_incomplete=allow_incomplete)
