@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
 from pathlib import Path
 
 import gymnasium as gym
@@ -13,21 +12,10 @@ from stable_baselines3.common.evaluation import evaluate_policy
 
 import f8stall
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 @pytest.fixture(scope="module")
-def policy_path(tmp_path_factory) -> Path:
-    """A real (two-cycle) ac-train run: the file format, not the training, is on test."""
-    out = tmp_path_factory.mktemp("ac") / "policy.json"
-    subprocess.run(
-        ["cargo", "run", "--release", "-q", "-p", "ac-train", "--", "train"]
-        + ["--config", str(ROOT / "tests/data/ac-tiny.toml"), "--out", str(out)],
-        cwd=ROOT,
-        check=True,
-        capture_output=True,
-    )
-    return out
+def policy_path(ac_tiny_policy) -> Path:
+    return ac_tiny_policy
 
 
 def test_loads_with_its_spec(policy_path):

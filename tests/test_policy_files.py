@@ -16,21 +16,10 @@ import pytest
 import f8stall
 from f8stall._atomic import write_atomically, write_json_atomically, write_text_atomically
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory) -> Path:
-    """A real (two-cycle) ac-train run."""
-    out = tmp_path_factory.mktemp("ac") / "policy.json"
-    subprocess.run(
-        ["cargo", "run", "--release", "-q", "-p", "ac-train", "--", "train"]
-        + ["--config", str(ROOT / "tests/data/ac-tiny.toml"), "--out", str(out)],
-        cwd=ROOT,
-        check=True,
-        capture_output=True,
-    )
-    return out.parent
+def run_dir(ac_tiny_policy) -> Path:
+    return ac_tiny_policy.parent
 
 
 def test_a_finished_run_leaves_the_policy_and_its_lock_only(run_dir):

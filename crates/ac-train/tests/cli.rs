@@ -40,6 +40,18 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+fn simulate_from_20_deg(policy: &Path, csv: &Path) -> Output {
+    ac_train(&[
+        "simulate",
+        "--policy",
+        s(policy),
+        "--alpha0-deg",
+        "20",
+        "--csv",
+        s(csv),
+    ])
+}
+
 /// The small configuration as a file, for `--config`.
 fn small_config_file(dir: &Path) -> PathBuf {
     let path = dir.join("small.toml");
@@ -120,15 +132,12 @@ fn eval_and_simulate_fly_the_policy() {
         ["linear", "2nd order", "3rd order", "adaptive critic"]
     );
     let csv = dir.path().join("h.csv");
-    succeeds(&[
-        "simulate",
-        "--policy",
-        s(&full),
-        "--alpha0-deg",
-        "20",
-        "--csv",
-        s(&csv),
-    ]);
+    let out = simulate_from_20_deg(&full, &csv);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
     assert_eq!(
@@ -229,18 +238,9 @@ fn exit_statuses_tell_input_write_and_lock_failures_apart() {
     let full = d.join("full.json");
     trained(&EnvSpec::default(), 5).save(&full).unwrap();
     let csv = d.join("file/h.csv");
-    let e = fails(
-        &[
-            "simulate",
-            "--policy",
-            s(&full),
-            "--alpha0-deg",
-            "20",
-            "--csv",
-            s(&csv),
-        ],
-        1,
-    );
+    let out = simulate_from_20_deg(&full, &csv);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{e}");
     assert!(e.contains("cannot write") && e.contains("h.csv"), "{e}");
 }
 

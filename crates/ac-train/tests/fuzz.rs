@@ -200,6 +200,17 @@ fn campaign(name: &str, strategy: impl Strategy<Value = String>, check: impl Fn(
     }
 }
 
+/// A rejection says something, and (`bounded`) names the problem without repeating the
+/// input.
+fn check_message(message: &str, bounded: bool) {
+    assert!(!message.is_empty());
+    let chars = message.chars().count();
+    assert!(
+        !bounded || chars <= MAX_MESSAGE_CHARS,
+        "{chars} chars: {message:.300}"
+    );
+}
+
 fn policy_seeds() -> &'static [String] {
     static SEEDS: OnceLock<Vec<String>> = OnceLock::new();
     SEEDS.get_or_init(|| {
@@ -220,16 +231,9 @@ fn policy_seeds() -> &'static [String] {
 fn check_policy(text: &str) -> bool {
     match PolicyFile::from_json(text) {
         Err(e) => {
-            let message = e.to_string();
-            assert!(!message.is_empty());
             // The spec's messages are f8-plant's to bound.
-            if !matches!(e, FormatError::Spec(_)) {
-                assert!(
-                    message.chars().count() <= MAX_MESSAGE_CHARS,
-                    "{} chars: {message:.300}",
-                    message.chars().count()
-                );
-            }
+            let bounded = !matches!(e, FormatError::Spec(_));
+            check_message(&e.to_string(), bounded);
             false
         }
         Ok(file) => {
@@ -265,13 +269,7 @@ fn config_seeds() -> &'static [String] {
 fn check_config(text: &str) -> bool {
     match TrainConfig::from_toml_str(text) {
         Err(e) => {
-            let message = e.to_string();
-            assert!(!message.is_empty());
-            assert!(
-                message.chars().count() <= MAX_MESSAGE_CHARS,
-                "{} chars: {message:.300}",
-                message.chars().count()
-            );
+            check_message(&e.to_string(), true);
             false
         }
         Ok(config) => {
@@ -298,7 +296,7 @@ fn spec_seeds() -> &'static [String] {
 fn check_spec(text: &str) -> bool {
     match EnvSpec::from_toml_str(text) {
         Err(e) => {
-            assert!(!e.to_string().is_empty());
+            check_message(&e.to_string(), false);
             false
         }
         Ok(spec) => {
