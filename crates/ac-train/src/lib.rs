@@ -25,7 +25,7 @@ pub mod fit;
 pub mod laws;
 pub mod net;
 pub mod policy;
-pub mod quote;
+mod quote;
 pub mod run;
 pub mod store;
 pub mod train;

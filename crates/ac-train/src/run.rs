@@ -20,7 +20,7 @@ use f8_plant::EnvSpec;
 
 use crate::config::TrainConfig;
 use crate::policy::{CycleRecord, PolicyError, PolicyFile};
-use crate::store::{self, LockError, RunLock};
+use crate::store::{self, LockError, RunLock, MAX_NAME_BYTES};
 use crate::train::{TrainError, Trainer};
 
 /// The files of a run, named after its policy file.
@@ -61,6 +61,13 @@ pub enum RunError {
         files.policy.display()
     )]
     NothingToResume { files: RunFiles },
+    #[error(
+        "--out {}: a name of at most {} bytes leaves room for its checkpoint and lock \
+         names (.ckpt, .lock)",
+        path.display(),
+        MAX_NAME_BYTES - 5
+    )]
+    NameTooLong { path: PathBuf },
     #[error("cannot remove the checkpoint {} of the finished run: {source}", path.display())]
     RemoveCheckpoint {
         path: PathBuf,
@@ -76,7 +83,7 @@ pub type Writer = Box<dyn FnMut(&Path, &[u8]) -> io::Result<()>>;
 /// A run holding its lock.
 pub struct Run {
     files: RunFiles,
-    lock: RunLock,
+    _lock: RunLock,
     write: Writer,
 }
 
@@ -84,21 +91,27 @@ impl Run {
     /// Takes the lock of the run of `policy` (making its folders first), and clears the
     /// temporary files a killed run may have left.
     pub fn open(policy: &Path) -> Result<Run, RunError> {
+        if policy
+            .file_name()
+            .is_some_and(|n| n.len() + ".ckpt".len() > MAX_NAME_BYTES)
+        {
+            return Err(RunError::NameTooLong {
+                path: policy.to_path_buf(),
+            });
+        }
         let files = RunFiles::of(policy);
         let lock_error = |source| LockError::Io {
             path: files.lock.clone(),
             source,
         };
         if let Some(dir) = policy.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(lock_error)?;
+            store::make_folder(dir).map_err(lock_error)?;
         }
         let lock = RunLock::acquire(&files.lock)?;
-        for target in [&files.policy, &files.checkpoint] {
-            store::remove_stale_temporaries(target).map_err(lock_error)?;
-        }
+        store::remove_temporaries_of(&[&files.policy, &files.checkpoint]).map_err(lock_error)?;
         Ok(Run {
             files,
-            lock,
+            _lock: lock,
             write: Box::new(store::write_atomically),
         })
     }
@@ -110,10 +123,6 @@ impl Run {
 
     pub fn files(&self) -> &RunFiles {
         &self.files
-    }
-
-    pub fn lock(&self) -> &RunLock {
-        &self.lock
     }
 
     /// The checkpoint of an interrupted run, if there is one.
@@ -157,6 +166,11 @@ impl Run {
         })
     }
 
+    /// Complete, and its policy file written: nothing left to do.
+    pub fn is_finished(&self, trainer: &Trainer) -> bool {
+        trainer.is_complete() && !self.files.checkpoint.exists()
+    }
+
     /// Cycles until complete, a checkpoint after each; then the policy file, and the
     /// checkpoint is removed. The first failed write ends the run with that error.
     pub fn train(
@@ -164,7 +178,7 @@ impl Run {
         trainer: &mut Trainer,
         mut on_cycle: impl FnMut(&Trainer, &CycleRecord),
     ) -> Result<(), RunError> {
-        if trainer.is_complete() && !self.files.checkpoint.exists() {
+        if self.is_finished(trainer) {
             return Ok(());
         }
         let checkpoint = self.files.checkpoint.clone();

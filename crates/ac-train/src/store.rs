@@ -3,6 +3,9 @@
 use std::fs::{File, OpenOptions};
 use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime};
+
+use tempfile::NamedTempFile;
 
 /// The folder a file sits in (`.` for a bare name).
 fn folder_of(path: &Path) -> PathBuf {
@@ -23,15 +26,91 @@ fn file_name(path: &Path) -> io::Result<String> {
         })
 }
 
-/// `.{name}.` + 6 random characters + `.tmp`: the temporary files of `name`.
+/// Temporary files are `.{name}.{random}.tmp`, the random part 6 characters here and 8
+/// from Python's `tempfile.mkstemp` (the scripts' writer, `f8stall._atomic`).
 const TMP_RANDOM_CHARS: usize = 6;
 const TMP_SUFFIX: &str = ".tmp";
+/// The longest file name most filesystems take (NAME_MAX), bytes.
+pub const MAX_NAME_BYTES: usize = 255;
+/// A temporary file of ours untouched this long belongs to a writer that was killed.
+pub const STALE_AFTER: Duration = Duration::from_secs(15 * 60);
+
+/// Whether `name` is one of our temporary files (of any target).
+fn is_our_temporary(name: &str) -> bool {
+    let Some(rest) = name
+        .strip_prefix('.')
+        .and_then(|r| r.strip_suffix(TMP_SUFFIX))
+    else {
+        return false;
+    };
+    match rest.rsplit_once('.') {
+        Some((target, random)) => {
+            !target.is_empty()
+                && (6..=8).contains(&random.len())
+                && random
+                    .bytes()
+                    .all(|b| b.is_ascii_alphanumeric() || b == b'_')
+        }
+        None => false,
+    }
+}
+
+/// `.{name}.`, the name cut (at a character boundary) so that the whole temporary name
+/// fits in [`MAX_NAME_BYTES`]: a target of 250 characters is still writable.
+fn temp_prefix(name: &str) -> String {
+    let room = MAX_NAME_BYTES - 2 - 8 - TMP_SUFFIX.len();
+    let mut end = name.len().min(room);
+    while !name.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!(".{}.", &name[..end])
+}
+
+/// A new temporary file in `dir`, created exclusively (`O_EXCL`: a file or symlink
+/// planted at the name is never opened, another random name is tried) and as readable
+/// as `File::create` would make it.
+fn create_temp(dir: &Path, name: &str, random_chars: usize) -> io::Result<NamedTempFile> {
+    let prefix = temp_prefix(name);
+    let mut builder = tempfile::Builder::new();
+    builder
+        .prefix(&prefix)
+        .suffix(TMP_SUFFIX)
+        .rand_bytes(random_chars);
+    // tempfile's default is 0600; a policy is as readable as any file the user makes
+    // (0666 less the umask).
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    builder.tempfile_in(dir)
+}
+
+/// Refuses a target that exists and is not a regular file: renaming over a symlink, a
+/// device node (`--out /dev/full`) or a folder would replace it, not write to it.
+fn check_target(path: &Path) -> io::Result<()> {
+    let kind = match std::fs::symlink_metadata(path) {
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(e),
+        Ok(m) if m.file_type().is_file() => return Ok(()),
+        Ok(m) if m.file_type().is_symlink() => "a symbolic link",
+        Ok(m) if m.is_dir() => "a folder",
+        Ok(_) => "a device, socket or pipe",
+    };
+    Err(io::Error::new(
+        io::ErrorKind::AlreadyExists,
+        format!(
+            "{} exists and is {kind}, not a regular file: not replaced",
+            path.display()
+        ),
+    ))
+}
 
 /// `bytes` into a temporary file beside `path`, synced, renamed over `path`, then the
 /// folder synced: readers (and a machine that loses power) see the old file or the new
 /// one, never part of one. On any error the temporary file is removed and `path` is
 /// as it was. Missing folders on the way are made first (`--out runs/ac/policy.json`
-/// on a fresh clone).
+/// on a fresh clone); temporary files of killed writers in the folder are removed.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> io::Result<()> {
     write_atomically_with(path, |f| f.write_all(bytes))
 }
@@ -42,26 +121,38 @@ pub fn write_atomically_with(
     write: impl FnOnce(&mut File) -> io::Result<()>,
 ) -> io::Result<()> {
     let dir = folder_of(path);
-    std::fs::create_dir_all(&dir)?;
-    let prefix = format!(".{}.", file_name(path)?);
-    let mut builder = tempfile::Builder::new();
-    builder
-        .prefix(&prefix)
-        .suffix(TMP_SUFFIX)
-        .rand_bytes(TMP_RANDOM_CHARS);
-    // tempfile's default is 0600; a policy is as readable as any file the user makes
-    // (0666 less the umask, as File::create gives).
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        builder.permissions(std::fs::Permissions::from_mode(0o666));
-    }
-    let mut tmp = builder.tempfile_in(&dir)?;
+    let name = file_name(path)?;
+    make_folder(&dir)?;
+    check_target(path)?;
+    // Best effort: a leftover that cannot be removed does not stop this write.
+    let _ = remove_stale_temporaries(&dir, STALE_AFTER);
+    let mut tmp = create_temp(&dir, &name, TMP_RANDOM_CHARS)?;
     write(tmp.as_file_mut())?;
     tmp.as_file().sync_all()?;
     tmp.persist(path).map_err(|e| e.error)?;
     sync_folder(&dir);
     Ok(())
+}
+
+/// `create_dir_all`, with a file on the way named as such (its own message is "File
+/// exists").
+pub fn make_folder(dir: &Path) -> io::Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| {
+        let blocker = dir
+            .ancestors()
+            .find(|a| std::fs::symlink_metadata(a).is_ok_and(|m| !m.is_dir() && !a.is_dir()));
+        match blocker {
+            Some(file) => io::Error::new(
+                e.kind(),
+                format!(
+                    "cannot make the folder {}: {} is a file",
+                    dir.display(),
+                    file.display()
+                ),
+            ),
+            None => e,
+        }
+    })
 }
 
 /// Makes the rename itself durable. Best effort: some filesystems refuse to sync a
@@ -75,23 +166,52 @@ fn sync_folder(dir: &Path) {
     let _ = dir;
 }
 
-/// Removes the temporary files [`write_atomically`] left for `target` when a process
-/// was killed mid-write. Only for a caller that holds the lock on `target`'s run: no
-/// other writer of `target` can be mid-write then.
-pub fn remove_stale_temporaries(target: &Path) -> io::Result<usize> {
-    let prefix = format!(".{}.", file_name(target)?);
+/// Removes our temporary files in `dir` untouched for `min_age` or longer (all of them
+/// with `Duration::ZERO`: only for a caller that holds the lock of every writer of the
+/// folder's targets, or of the targets it names, see [`remove_temporaries_of`]).
+pub fn remove_stale_temporaries(dir: &Path, min_age: Duration) -> io::Result<usize> {
+    remove_temporaries_where(dir, |name, age| is_our_temporary(name) && age >= min_age)
+}
+
+/// Removes every temporary file of `targets` (one folder) whatever its age: for a
+/// caller that holds the lock on them, so no writer of theirs can be mid-write.
+pub fn remove_temporaries_of(targets: &[&Path]) -> io::Result<usize> {
+    let Some(first) = targets.first() else {
+        return Ok(0);
+    };
+    let prefixes = targets
+        .iter()
+        .map(|t| file_name(t).map(|n| temp_prefix(&n)))
+        .collect::<io::Result<Vec<_>>>()?;
+    remove_temporaries_where(&folder_of(first), |name, _| {
+        is_our_temporary(name)
+            && prefixes.iter().any(|p| {
+                name.strip_prefix(p.as_str())
+                    .is_some_and(|rest| !rest.trim_end_matches(TMP_SUFFIX).contains('.'))
+            })
+    })
+}
+
+fn remove_temporaries_where(
+    dir: &Path,
+    remove: impl Fn(&str, Duration) -> bool,
+) -> io::Result<usize> {
+    let now = SystemTime::now();
     let mut removed = 0;
-    for entry in std::fs::read_dir(folder_of(target))? {
+    for entry in std::fs::read_dir(dir)? {
         let entry = entry?;
         let name = entry.file_name();
         let Some(name) = name.to_str() else { continue };
-        let is_ours = name
-            .strip_prefix(&prefix)
-            .and_then(|rest| rest.strip_suffix(TMP_SUFFIX))
-            .is_some_and(|r| {
-                r.len() == TMP_RANDOM_CHARS && r.bytes().all(|b| b.is_ascii_alphanumeric())
-            });
-        if is_ours && entry.file_type()?.is_file() {
+        if !is_our_temporary(name) {
+            continue;
+        }
+        let meta = entry.metadata()?;
+        let age = meta
+            .modified()
+            .ok()
+            .and_then(|m| now.duration_since(m).ok())
+            .unwrap_or(Duration::ZERO);
+        if meta.is_file() && remove(name, age) {
             std::fs::remove_file(entry.path())?;
             removed += 1;
         }
@@ -188,11 +308,7 @@ mod tests {
         .unwrap_err();
         assert_eq!(e.raw_os_error(), Some(28));
         assert_eq!(std::fs::read(&path).unwrap(), b"old");
-        let names: Vec<_> = std::fs::read_dir(dir.path())
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
-        assert_eq!(names, ["p.json"]);
+        assert_eq!(names(dir.path()), ["p.json"]);
     }
 
     #[cfg(unix)]
@@ -208,24 +324,114 @@ mod tests {
     }
 
     #[test]
-    fn stale_temporaries_of_the_target_only_are_removed() {
+    fn temporaries_are_removed_by_target_or_by_age() {
         let dir = tempfile::tempdir().unwrap();
         let target = dir.path().join("p.json");
-        for name in [
+        let planted = [
             ".p.json.aB3xY9.tmp",
             ".p.json.ckpt.aB3xY9.tmp",
+            ".q.csv.ab3_y9z1.tmp",
             ".p.json.x.tmp",
             "p.json",
-        ] {
+        ];
+        for name in planted {
             std::fs::write(dir.path().join(name), "").unwrap();
         }
-        assert_eq!(remove_stale_temporaries(&target).unwrap(), 1);
-        let mut left: Vec<_> = std::fs::read_dir(dir.path())
+        assert_eq!(remove_temporaries_of(&[&target]).unwrap(), 1);
+        // Fresh files of other targets stay: their writers may be mid-write.
+        assert_eq!(
+            remove_stale_temporaries(dir.path(), STALE_AFTER).unwrap(),
+            0
+        );
+        let old = SystemTime::now() - 2 * STALE_AFTER;
+        for name in [".q.csv.ab3_y9z1.tmp", ".p.json.x.tmp"] {
+            let f = File::options()
+                .write(true)
+                .open(dir.path().join(name))
+                .unwrap();
+            f.set_modified(old).unwrap();
+        }
+        assert_eq!(
+            remove_stale_temporaries(dir.path(), STALE_AFTER).unwrap(),
+            1
+        );
+        assert_eq!(
+            names(dir.path()),
+            [".p.json.ckpt.aB3xY9.tmp", ".p.json.x.tmp", "p.json"]
+        );
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_planted_symlink_at_a_temporary_name_is_never_followed() {
+        let dir = tempfile::tempdir().unwrap();
+        let victim = dir.path().join("victim");
+        std::fs::write(&victim, "precious").unwrap();
+        let target = dir.path().join("p.csv");
+        // The name the old writer used (its pid is predictable).
+        let old_name = dir
+            .path()
+            .join(format!(".p.csv.tmp-{}", std::process::id()));
+        std::os::unix::fs::symlink(&victim, &old_name).unwrap();
+        write_atomically(&target, b"ours").unwrap();
+        // With no random part the one name is taken: creation fails, nothing followed.
+        let planted = dir.path().join(".p.csv..tmp");
+        std::os::unix::fs::symlink(&victim, &planted).unwrap();
+        let e = create_temp(dir.path(), "p.csv", 0).unwrap_err();
+        assert_eq!(e.kind(), io::ErrorKind::AlreadyExists, "{e}");
+        assert_eq!(std::fs::read(&victim).unwrap(), b"precious");
+        assert_eq!(std::fs::read(&target).unwrap(), b"ours");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_target_that_is_not_a_regular_file_is_refused_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let victim = dir.path().join("victim");
+        std::fs::write(&victim, "precious").unwrap();
+        let link = dir.path().join("link.json");
+        std::os::unix::fs::symlink(&victim, &link).unwrap();
+        let e = write_atomically(&link, b"ours").unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("link.json exists and is a symbolic link"),
+            "{e}"
+        );
+        assert!(std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(std::fs::read(&victim).unwrap(), b"precious");
+        let e = write_atomically(Path::new("/dev/full"), b"ours").unwrap_err();
+        assert!(
+            e.to_string().contains("/dev/full exists and is a device"),
+            "{e}"
+        );
+        let e = write_atomically(dir.path(), b"ours").unwrap_err();
+        assert!(e.to_string().contains("is a folder"), "{e}");
+    }
+
+    #[test]
+    fn long_names_and_files_in_the_way_of_folders() {
+        let dir = tempfile::tempdir().unwrap();
+        for len in [200, 245, 250, 255] {
+            let path = dir.path().join("n".repeat(len));
+            write_atomically(&path, b"x").unwrap();
+            assert_eq!(std::fs::read(&path).unwrap(), b"x", "{len}");
+        }
+        assert_eq!(names(dir.path()).len(), 4, "no temporary left");
+        std::fs::write(dir.path().join("file"), "").unwrap();
+        let e = write_atomically(&dir.path().join("file/sub/p.json"), b"x").unwrap_err();
+        assert!(e.to_string().ends_with("file is a file"), "{e}");
+    }
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut names: Vec<_> = std::fs::read_dir(dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().into_string().unwrap())
             .collect();
-        left.sort();
-        assert_eq!(left, [".p.json.ckpt.aB3xY9.tmp", ".p.json.x.tmp", "p.json"]);
+        names.sort();
+        names
     }
 
     #[test]

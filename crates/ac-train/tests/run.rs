@@ -140,3 +140,20 @@ fn stale_temporaries_of_a_killed_run_are_cleared_when_the_next_one_starts() {
     let _run = Run::open(&out).unwrap();
     assert_eq!(names_in(dir.path()), ["other.json", "p.json.lock"]);
 }
+
+#[test]
+fn a_name_too_long_for_its_checkpoint_is_refused_before_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = Run::open(&dir.path().join("n".repeat(251))).err().unwrap();
+    assert!(matches!(e, RunError::NameTooLong { .. }), "{e:?}");
+    assert!(e.to_string().contains("at most 250 bytes"), "{e}");
+    Run::open(&dir.path().join("n".repeat(250))).unwrap();
+}
+
+#[test]
+fn an_out_under_a_file_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("runs"), "").unwrap();
+    let e = Run::open(&dir.path().join("runs/ac/p.json")).err().unwrap();
+    assert!(e.to_string().contains("runs is a file"), "{e}");
+}

@@ -239,7 +239,7 @@ fn train(
             seed.unwrap_or(0),
         )?
     };
-    if trainer.is_complete() && !run.files().checkpoint.exists() {
+    if run.is_finished(&trainer) {
         println!(
             "{}: training already complete ({} cycles)",
             out.display(),
