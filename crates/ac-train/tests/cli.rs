@@ -216,8 +216,6 @@ fn exit_statuses_tell_input_write_and_lock_failures_apart() {
         e.contains("nothing to resume") && e.contains("none.json.ckpt"),
         "{e}"
     );
-    let e = fails(&["eval", "--policy", "x", "--alpha0-deg", "95"], 2);
-    assert!(e.contains("--alpha0-deg 95"), "{e}");
     fails(&["train", "--no-such-flag"], 2);
     // 3: another run holds the lock of this --out; it is left alone.
     let out = d.join("locked.json");
@@ -327,4 +325,101 @@ fn a_full_disk_stops_training_with_status_1_and_the_checkpoint_whole() {
     succeeds(&["train", "--resume", "--out", s(&out)]);
     assert_eq!(std::fs::read_to_string(&out).unwrap(), expected);
     assert_eq!(names_in(&disk), ["p.json", "p.json.lock"]);
+}
+
+#[test]
+fn initial_states_are_bounded_by_the_policy_spec() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = dir.path().join("full.json");
+    trained(&EnvSpec::default(), 5).save(&full).unwrap();
+    let csv = dir.path().join("h.csv");
+    // F8Stall-v0 diverges at |alpha| 60 deg, |theta| 90 deg, |q| 200 deg/s.
+    let e = fails(&["eval", "--policy", s(&full), "--alpha0-deg", "70"], 2);
+    assert!(e.contains("--alpha0-deg 70: must be in [0, 60)"), "{e}");
+    for (flag, value, bound) in [
+        ("--alpha0-deg", "-61", "60"),
+        ("--theta0-deg", "95", "90"),
+        ("--q0-deg-s", "250", "200"),
+        ("--pitch-rate0-deg-s", "NaN", "200"),
+    ] {
+        let given = format!("{flag}={value}");
+        let mut args = vec!["simulate", "--policy", s(&full), "--csv", s(&csv), &given];
+        if flag != "--alpha0-deg" {
+            args.extend(["--alpha0-deg", "20"]);
+        }
+        let e = fails(&args, 2);
+        assert!(e.contains(&format!("magnitude below {bound}")), "{e}");
+    }
+    // q0 = 150 deg/s is inside the bound: flown (it departs, and says so).
+    let out = succeeds(&[
+        "simulate",
+        "--policy",
+        s(&full),
+        "--alpha0-deg",
+        "20",
+        "--q0-deg-s",
+        "150",
+        "--csv",
+        s(&csv),
+    ]);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("recovered"));
+}
+
+#[test]
+fn a_full_stdout_is_an_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = dir.path().join("full.json");
+    trained(&EnvSpec::default(), 5).save(&full).unwrap();
+    let csv = dir.path().join("h.csv");
+    for args in [
+        &["eval", "--policy", s(&full), "--alpha0-deg", "20"][..],
+        &["eval", "--policy", s(&full), "--alpha0-deg", "20", "--json"][..],
+        &[
+            "simulate",
+            "--policy",
+            s(&full),
+            "--alpha0-deg",
+            "20",
+            "--csv",
+            s(&csv),
+        ][..],
+        &["train", "--resume", "--out", s(&full)][..],
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_ac-train"))
+            .args(args)
+            .stdout(std::fs::File::create("/dev/full").unwrap())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(
+            stderr.contains("cannot write to standard output"),
+            "{stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+}
+
+#[test]
+fn every_flag_is_described_in_help() {
+    for cmd in ["train", "eval", "simulate"] {
+        let out = succeeds(&[cmd, "--help"]);
+        let help = String::from_utf8_lossy(&out.stdout);
+        // clap puts a description after its flag on the same line, or (when any is
+        // long) on the next, indented; a flag without one has neither.
+        let lines: Vec<&str> = help.lines().collect();
+        for (i, line) in lines.iter().enumerate() {
+            if !line.trim_start().starts_with('-') {
+                continue;
+            }
+            let same_line = line.trim().split("  ").filter(|p| !p.is_empty()).count() >= 2;
+            let next_line = lines
+                .get(i + 1)
+                .is_some_and(|n| !n.trim().is_empty() && !n.trim_start().starts_with('-'));
+            assert!(
+                same_line || next_line,
+                "{cmd} --help: {line:?} has no description"
+            );
+        }
+    }
 }

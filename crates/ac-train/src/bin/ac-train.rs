@@ -12,6 +12,7 @@
 //! run holds the lock of the same `--out`.
 
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -58,9 +59,11 @@ enum Command {
     },
     /// The stall-recovery table: the adaptive critic beside linear, 2nd and 3rd order.
     Eval {
+        /// The policy file of `train --out`.
         #[arg(long)]
         policy: PathBuf,
-        /// Initial angles of attack of the table, deg (theta0 = q0 = 0).
+        /// Initial angles of attack of the table, deg (theta0 = q0 = 0), each in
+        /// [0, the spec's divergence bound on alpha).
         #[arg(long, value_delimiter = ',', default_values_t = PAPER_ALPHA0_DEG)]
         alpha0_deg: Vec<f64>,
         /// JSON instead of the human-readable table.
@@ -72,13 +75,17 @@ enum Command {
     },
     /// Fly the policy from one initial state and write the time history.
     Simulate {
+        /// The policy file of `train --out`.
         #[arg(long)]
         policy: PathBuf,
+        /// Initial angle of attack, deg; below the spec's divergence bound in magnitude.
         #[arg(long)]
         alpha0_deg: f64,
+        /// Initial pitch angle, deg; below the spec's divergence bound in magnitude.
         #[arg(long, default_value_t = 0.0)]
         theta0_deg: f64,
-        #[arg(long, default_value_t = 0.0)]
+        /// Initial pitch rate, deg/s; below the spec's divergence bound in magnitude.
+        #[arg(long, default_value_t = 0.0, visible_alias = "q0-deg-s")]
         pitch_rate0_deg_s: f64,
         /// Columns t_s, alpha_deg, theta_deg, pitch_rate_deg_s, elevator_deg, altitude_m, cost.
         #[arg(long)]
@@ -104,7 +111,7 @@ enum CliError {
     Flag {
         flag: &'static str,
         value: f64,
-        rule: &'static str,
+        rule: String,
     },
     /// `--resume` with a flag that contradicts the checkpoint.
     #[error("--resume: {flag} {given} but {} was started with {recorded}", checkpoint.display())]
@@ -120,6 +127,23 @@ enum CliError {
         #[source]
         source: std::io::Error,
     },
+    #[error("cannot write to standard output: {0}")]
+    Stdout(#[source] std::io::Error),
+}
+
+/// Standard output, flushed: a full or closed stdout (`> /dev/full`) is an error of
+/// the command, not a panic in `println!`.
+fn say(text: std::fmt::Arguments) -> Result<(), CliError> {
+    let mut stdout = std::io::stdout().lock();
+    stdout
+        .write_fmt(text)
+        .and_then(|()| stdout.flush())
+        .map_err(CliError::Stdout)
+}
+
+/// Standard error, best effort: there is nowhere left to report its own failure.
+fn warn(text: std::fmt::Arguments) {
+    let _ = std::io::stderr().lock().write_fmt(text);
 }
 
 const EXIT_WRITE: u8 = 1;
@@ -136,7 +160,8 @@ impl CliError {
                 | RunError::RemoveCheckpoint { .. },
             )
             | CliError::Policy(PolicyError::Write { .. })
-            | CliError::Write { .. } => EXIT_WRITE,
+            | CliError::Write { .. }
+            | CliError::Stdout(_) => EXIT_WRITE,
             _ => EXIT_INPUT,
         }
     }
@@ -174,7 +199,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            warn(format_args!("error: {e}\n"));
             ExitCode::from(e.exit_code())
         }
     }
@@ -227,11 +252,11 @@ fn train(
         trainer
     } else {
         if run.files().checkpoint.exists() {
-            eprintln!(
+            warn(format_args!(
                 "warning: {}: discarding the checkpoint of an interrupted run (--resume \
-                 continues one)",
+                 continues one)\n",
                 run.files().checkpoint.display()
-            );
+            ));
         }
         run.start(
             &spec.unwrap_or_default(),
@@ -240,11 +265,11 @@ fn train(
         )?
     };
     if run.is_finished(&trainer) {
-        println!(
-            "{}: training already complete ({} cycles)",
+        say(format_args!(
+            "{}: training already complete ({} cycles)\n",
             out.display(),
             trainer.training.cycles_done
-        );
+        ))?;
         return Ok(());
     }
 
@@ -268,13 +293,13 @@ fn train(
     bar.finish();
     result?;
     let last = trainer.training.history.last();
-    println!(
-        "{}: {} cycles, last action residual {:.4} deg, critic residual {:.4}",
+    say(format_args!(
+        "{}: {} cycles, last action residual {:.4} deg, critic residual {:.4}\n",
         out.display(),
         trainer.training.cycles_done,
         last.map_or(0.0, |r| r.action_residual_deg),
         last.map_or(0.0, |r| r.critic_residual)
-    );
+    ))?;
     Ok(())
 }
 
@@ -282,11 +307,11 @@ fn train(
 fn load_policy(path: &Path, allow_incomplete: bool) -> Result<Policy, PolicyError> {
     let policy = Policy::load_with(path, allow_incomplete)?;
     if !policy.file().training.complete {
-        eprintln!(
+        warn(format_args!(
             "warning: {}: training is not complete, flying the policy as it stands \
-             (train --resume finishes it)",
+             (train --resume finishes it)\n",
             path.display()
-        );
+        ));
     }
     Ok(policy)
 }
@@ -297,17 +322,21 @@ fn eval(
     json: bool,
     allow_incomplete: bool,
 ) -> Result<(), CliError> {
+    let policy = load_policy(path, allow_incomplete)?;
+    let bound = policy.spec().divergence.alpha_deg;
     if let Some(&value) = alpha0_deg
         .iter()
-        .find(|a| !(a.is_finite() && **a >= 0.0 && **a < 90.0))
+        .find(|a| !(a.is_finite() && **a >= 0.0 && **a < bound))
     {
         return Err(CliError::Flag {
             flag: "--alpha0-deg",
             value,
-            rule: "must be in [0, 90)",
+            rule: format!(
+                "must be in [0, {bound}) (the divergence bound of the policy's spec {:?})",
+                policy.spec().id
+            ),
         });
     }
-    let policy = load_policy(path, allow_incomplete)?;
     let spec = policy.spec().clone();
     let mut controllers: Vec<Box<dyn Controller>> = classical();
     controllers.push(Box::new(policy));
@@ -320,12 +349,12 @@ fn eval(
         },
     );
     if json {
-        println!(
-            "{}",
+        say(format_args!(
+            "{}\n",
             serde_json::to_string_pretty(&table).expect("the table serialises")
-        );
+        ))?;
     } else {
-        print!("{}", table.to_text());
+        say(format_args!("{}", table.to_text()))?;
     }
     Ok(())
 }
@@ -336,20 +365,26 @@ fn simulate_to_csv(
     csv: &Path,
     allow_incomplete: bool,
 ) -> Result<(), CliError> {
-    for (flag, value) in ["--alpha0-deg", "--theta0-deg", "--pitch-rate0-deg-s"]
+    let policy = load_policy(path, allow_incomplete)?;
+    let spec = policy.spec().clone();
+    let d = spec.divergence;
+    for ((flag, value), bound) in ["--alpha0-deg", "--theta0-deg", "--pitch-rate0-deg-s"]
         .into_iter()
         .zip(initial_deg)
+        .zip([d.alpha_deg, d.theta_deg, d.pitch_rate_deg_s])
     {
-        if !(value.is_finite() && value.abs() < 90.0) {
+        if !(value.is_finite() && value.abs() < bound) {
             return Err(CliError::Flag {
                 flag,
                 value,
-                rule: "must be a finite number of magnitude below 90",
+                rule: format!(
+                    "must be of magnitude below {bound} (the divergence bound of the \
+                     policy's spec {:?})",
+                    spec.id
+                ),
             });
         }
     }
-    let policy = load_policy(path, allow_incomplete)?;
-    let spec = policy.spec().clone();
     let [a, t, q] = initial_deg.map(f64::to_radians);
     let initial = PlantState::new(a, t, q, 0.0);
     let (metrics, history) = simulate(&spec, &policy, &initial);
@@ -372,8 +407,8 @@ fn simulate_to_csv(
         path: csv.to_path_buf(),
         source,
     })?;
-    println!(
-        "{}: {} samples; recovered {}, J = {:.4}, recovery time {}, peak alpha {:.2} deg, peak elevator {:.2} deg",
+    say(format_args!(
+        "{}: {} samples; recovered {}, J = {:.4}, recovery time {}, peak alpha {:.2} deg, peak elevator {:.2} deg\n",
         csv.display(),
         history.len(),
         metrics.recovered,
@@ -381,6 +416,6 @@ fn simulate_to_csv(
         metrics.recovery_time_s.map_or("-".into(), |t| format!("{t:.2} s")),
         metrics.peak_alpha_deg,
         metrics.peak_elevator_deg
-    );
+    ))?;
     Ok(())
 }
