@@ -2,20 +2,51 @@
 //! (`configs/ac-train.toml` lists them all with their meaning).
 
 use std::fmt;
+use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use crate::fit::{FitConfig, Optimizer};
+use crate::store::read_to_string_bounded;
+
+/// A config (or env spec) file is read up to this size; the documented one is 6 KiB.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
 use crate::quote;
+
+/// `[T; N]` from exactly N elements: serde's own fixed-size arrays take the first N
+/// of a longer TOML array and drop the rest without a word.
+macro_rules! exact_array {
+    ($name:ident, $n:literal, $key:literal) => {
+        fn $name<'de, D, T>(d: D) -> Result<[T; $n], D::Error>
+        where
+            D: serde::Deserializer<'de>,
+            T: Deserialize<'de>,
+        {
+            let v = Vec::<T>::deserialize(d)?;
+            let len = v.len();
+            v.try_into().map_err(|_| {
+                serde::de::Error::invalid_length(
+                    len,
+                    &concat!("exactly ", $n, " elements for ", $key),
+                )
+            })
+        }
+    };
+}
+
+exact_array!(action_hidden, 2, "network.action_hidden");
+exact_array!(critic_hidden, 2, "network.critic_hidden");
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
     /// Hidden layer widths of the action network (the paper: 4, 4).
+    #[serde(deserialize_with = "action_hidden")]
     pub action_hidden: [usize; 2],
     /// Hidden layer widths of the critic (the paper: 6, 6; 8, 8 by default: with 6, 6
     /// the critic's fit stalls in a local minimum for some seeds, see the README).
+    #[serde(deserialize_with = "critic_hidden")]
     pub critic_hidden: [usize; 2],
 }
 
@@ -217,12 +248,40 @@ fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
     }
 }
 
-fn at_least_one(key: &str, v: usize) -> Result<(), ConfigError> {
-    if v >= 1 {
+/// Counts and sizes are bounded: memory and time follow from them, and a typo
+/// (`trajectories = 1000000000`) must be an error, not an abort in an allocation.
+fn count_in(
+    key: &str,
+    v: usize,
+    range: RangeInclusive<usize>,
+    rule: &'static str,
+) -> Result<(), ConfigError> {
+    if range.contains(&v) {
         Ok(())
     } else {
-        Err(ConfigError::invalid(key, v, "must be at least 1"))
+        Err(ConfigError::invalid(key, v, rule))
     }
+}
+
+fn seconds_up_to(key: &str, v: f64, max: f64, rule: &'static str) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 && v <= max {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(key, v, rule))
+    }
+}
+
+/// The largest values of the bounded counts (the defaults are far below).
+pub mod limits {
+    pub const HIDDEN_WIDTH: usize = 256;
+    pub const TRAJECTORIES: usize = 10_000;
+    pub const ROLLOUT_S: f64 = 600.0;
+    pub const SAMPLE_EVERY_STEPS: usize = 100_000;
+    pub const CYCLES: usize = 10_000;
+    pub const ACTION_GRID_POINTS: usize = 10_000;
+    pub const ACTION_ITERATIONS: usize = 1_000;
+    pub const FIT_ITERATIONS: usize = 100_000;
+    pub const ADAM_BATCH_SIZE: usize = 1_000_000;
 }
 
 impl TrainConfig {
@@ -233,11 +292,13 @@ impl TrainConfig {
         Ok(c)
     }
 
+    /// At most [`MAX_CONFIG_BYTES`] are read.
     pub fn from_path(path: &Path) -> Result<TrainConfig, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text =
+            read_to_string_bounded(path, MAX_CONFIG_BYTES).map_err(|source| ConfigError::Read {
+                path: path.to_path_buf(),
+                source,
+            })?;
         TrainConfig::from_toml_str(&text).map_err(|e| ConfigError::InFile {
             path: path.to_path_buf(),
             source: Box::new(e),
@@ -250,14 +311,29 @@ impl TrainConfig {
             ("network.action_hidden", n.action_hidden),
             ("network.critic_hidden", n.critic_hidden),
         ] {
-            if h.contains(&0) || h.iter().any(|&w| w > 256) {
+            if h.contains(&0) || h.iter().any(|&w| w > limits::HIDDEN_WIDTH) {
                 return Err(ConfigError::invalid(key, h, "widths must be in 1..=256"));
             }
         }
         let s = &self.sampling;
-        at_least_one("sampling.trajectories", s.trajectories)?;
-        at_least_one("sampling.sample_every_steps", s.sample_every_steps)?;
-        positive("sampling.rollout_s", s.rollout_s)?;
+        count_in(
+            "sampling.trajectories",
+            s.trajectories,
+            1..=limits::TRAJECTORIES,
+            "must be in 1..=10000",
+        )?;
+        count_in(
+            "sampling.sample_every_steps",
+            s.sample_every_steps,
+            1..=limits::SAMPLE_EVERY_STEPS,
+            "must be in 1..=100000",
+        )?;
+        seconds_up_to(
+            "sampling.rollout_s",
+            s.rollout_s,
+            limits::ROLLOUT_S,
+            "must be in (0, 600] s",
+        )?;
         if !(s.envelope_margin_deg.is_finite() && s.envelope_margin_deg >= 0.0) {
             return Err(ConfigError::invalid(
                 "sampling.envelope_margin_deg",
@@ -266,7 +342,12 @@ impl TrainConfig {
             ));
         }
         positive("sampling.recovered_within_deg", s.recovered_within_deg)?;
-        positive("sampling.sample_until_s", s.sample_until_s)?;
+        seconds_up_to(
+            "sampling.sample_until_s",
+            s.sample_until_s,
+            limits::ROLLOUT_S,
+            "must be in (0, 600] s",
+        )?;
         positive("sampling.domain_margin_deg", s.domain_margin_deg)?;
         positive("sampling.domain_alpha_deg", s.domain_alpha_deg)?;
         if !(s.alpha0_max_deg.is_finite()
@@ -280,6 +361,18 @@ impl TrainConfig {
             ));
         }
         let d = &self.dhp;
+        count_in(
+            "dhp.cycles",
+            d.cycles,
+            1..=limits::CYCLES,
+            "must be in 1..=10000",
+        )?;
+        count_in(
+            "dhp.action_grid_points",
+            d.action_grid_points,
+            0..=limits::ACTION_GRID_POINTS,
+            "must be in 0..=10000 (below 2: no grid)",
+        )?;
         positive("dhp.action_tolerance_deg", d.action_tolerance_deg)?;
         positive("dhp.critic_tolerance", d.critic_tolerance)?;
         if !(0.0..=1.0).contains(&d.trace_decay) {
@@ -289,7 +382,12 @@ impl TrainConfig {
                 "must be in [0, 1]",
             ));
         }
-        at_least_one("dhp.action_iterations", d.action_iterations)?;
+        count_in(
+            "dhp.action_iterations",
+            d.action_iterations,
+            1..=limits::ACTION_ITERATIONS,
+            "must be in 1..=1000",
+        )?;
         if !(d.target_overshoot.is_finite() && d.target_overshoot >= 1.0) {
             return Err(ConfigError::invalid(
                 "dhp.target_overshoot",

@@ -10,6 +10,7 @@ use rand::seq::SliceRandom;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::config::limits::{ADAM_BATCH_SIZE, FIT_ITERATIONS};
 use crate::config::ConfigError;
 use crate::net::Network;
 
@@ -95,6 +96,30 @@ impl Default for FitConfig {
 impl FitConfig {
     pub fn validate(&self, section: &str) -> Result<(), ConfigError> {
         let key = |name: &str| format!("{section}.{name}");
+        for (name, v, max, rule) in [
+            (
+                "lm_iterations",
+                self.lm_iterations,
+                FIT_ITERATIONS,
+                "must be in 1..=100000",
+            ),
+            (
+                "adam_epochs",
+                self.adam_epochs,
+                FIT_ITERATIONS,
+                "must be in 1..=100000",
+            ),
+            (
+                "adam_batch_size",
+                self.adam_batch_size,
+                ADAM_BATCH_SIZE,
+                "must be in 1..=1000000",
+            ),
+        ] {
+            if !(1..=max).contains(&v) {
+                return Err(ConfigError::invalid(key(name), v, rule));
+            }
+        }
         if !(self.lm_damping.is_finite() && self.lm_damping > 0.0) {
             return Err(ConfigError::invalid(
                 key("lm_damping"),
@@ -107,13 +132,6 @@ impl FitConfig {
                 key("adam_learning_rate"),
                 self.adam_learning_rate,
                 "must be positive",
-            ));
-        }
-        if self.adam_batch_size == 0 {
-            return Err(ConfigError::invalid(
-                key("adam_batch_size"),
-                0,
-                "must be at least 1",
             ));
         }
         Ok(())

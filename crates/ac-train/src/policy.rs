@@ -18,10 +18,85 @@ use crate::dhp::{ActionLaw, Costate};
 use crate::laws::{ActionNet, CriticNet};
 use crate::net::{Network, NetworkError};
 use crate::quote::{cut_quoted, quoted};
-use crate::store::write_atomically;
+use crate::store::{read_to_string_bounded, write_atomically};
 
 pub const SCHEMA: &str = "ac-train/policy";
 pub const SCHEMA_VERSION: u32 = 1;
+
+/// A policy file is read up to this size: the largest the config's bounds allow
+/// (256-wide layers, 10000 cycles of history) is a few MiB.
+pub const MAX_POLICY_BYTES: u64 = 64 << 20;
+
+/// A JSON value in which no object has a key twice (`serde_json::Value` keeps the last
+/// and says nothing): the second one is an error naming the key.
+struct Strict(serde_json::Value);
+
+impl<'de> Deserialize<'de> for Strict {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(StrictVisitor).map(Strict)
+    }
+}
+
+struct StrictVisitor;
+
+impl<'de> serde::de::Visitor<'de> for StrictVisitor {
+    type Value = serde_json::Value;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a JSON value")
+    }
+
+    fn visit_bool<E>(self, v: bool) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+
+    fn visit_i64<E>(self, v: i64) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+
+    fn visit_u64<E>(self, v: u64) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+
+    fn visit_f64<E>(self, v: f64) -> Result<Self::Value, E> {
+        Ok(serde_json::Number::from_f64(v).map_or(serde_json::Value::Null, Into::into))
+    }
+
+    fn visit_str<E>(self, v: &str) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+
+    fn visit_string<E>(self, v: String) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+
+    fn visit_unit<E>(self) -> Result<Self::Value, E> {
+        Ok(serde_json::Value::Null)
+    }
+
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+        let mut items = Vec::new();
+        while let Some(Strict(v)) = seq.next_element()? {
+            items.push(v);
+        }
+        Ok(items.into())
+    }
+
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+        let mut obj = serde_json::Map::new();
+        while let Some(key) = map.next_key::<String>()? {
+            if obj.contains_key(&key) {
+                return Err(serde::de::Error::custom(format_args!(
+                    "duplicate key {}",
+                    quoted(&key)
+                )));
+            }
+            let Strict(v) = map.next_value()?;
+            obj.insert(key, v);
+        }
+        Ok(obj.into())
+    }
+}
 
 /// The keys of a policy file, in the order they are written.
 pub const KEYS: [&str; 8] = [
@@ -225,8 +300,9 @@ impl PolicyFile {
     pub fn from_json(text: &str) -> Result<PolicyFile, FormatError> {
         // The schema first, so that another JSON file is named as such rather than by
         // its first missing field.
-        let value: serde_json::Value = serde_json::from_str(text)
-            .map_err(|e| FormatError::Json(cut_quoted(&e.to_string())))?;
+        let value = serde_json::from_str::<Strict>(text)
+            .map_err(|e| FormatError::Json(cut_quoted(&e.to_string())))?
+            .0;
         match value.get("schema") {
             Some(serde_json::Value::String(s)) if s == SCHEMA => {}
             Some(serde_json::Value::String(other)) => {
@@ -283,12 +359,14 @@ impl PolicyFile {
         s
     }
 
-    /// Read and check a file, complete or not (a checkpoint is read this way).
+    /// Read and check a file, complete or not (a checkpoint is read this way). At most
+    /// [`MAX_POLICY_BYTES`] are read (`/dev/zero` is not read until memory runs out).
     pub fn load(path: &Path) -> Result<PolicyFile, PolicyError> {
-        let text = std::fs::read_to_string(path).map_err(|source| PolicyError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text =
+            read_to_string_bounded(path, MAX_POLICY_BYTES).map_err(|source| PolicyError::Read {
+                path: path.to_path_buf(),
+                source,
+            })?;
         PolicyFile::from_json(&text).map_err(|source| PolicyError::Invalid {
             path: path.to_path_buf(),
             source: Box::new(source),

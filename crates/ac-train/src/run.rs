@@ -21,7 +21,7 @@ use f8_plant::EnvSpec;
 use crate::config::TrainConfig;
 use crate::policy::{CycleRecord, PolicyError, PolicyFile};
 use crate::store::{self, LockError, RunLock, MAX_NAME_BYTES};
-use crate::train::{TrainError, Trainer};
+use crate::train::{check_sizes, TrainError, Trainer};
 
 /// The files of a run, named after its policy file.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -100,6 +100,14 @@ impl Run {
             });
         }
         let files = RunFiles::of(policy);
+        // Before anything is made or trained: a symlink or device at --out would only
+        // be refused at the end.
+        for path in [&files.policy, &files.checkpoint, &files.lock] {
+            store::check_target(path).map_err(|source| PolicyError::Write {
+                path: path.clone(),
+                source,
+            })?;
+        }
         let lock_error = |source| LockError::Io {
             path: files.lock.clone(),
             source,
@@ -158,6 +166,7 @@ impl Run {
     /// The trainer of [`Run::resume_from`].
     pub fn resume(&self) -> Result<Trainer, RunError> {
         let (path, file) = self.resume_from()?;
+        check_sizes(&file.spec, &file.config)?;
         Trainer::from_file(file).map_err(|source| {
             RunError::Policy(PolicyError::Invalid {
                 path,

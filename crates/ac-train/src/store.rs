@@ -88,7 +88,7 @@ fn create_temp(dir: &Path, name: &str, random_chars: usize) -> io::Result<NamedT
 
 /// Refuses a target that exists and is not a regular file: renaming over a symlink, a
 /// device node (`--out /dev/full`) or a folder would replace it, not write to it.
-fn check_target(path: &Path) -> io::Result<()> {
+pub fn check_target(path: &Path) -> io::Result<()> {
     let kind = match std::fs::symlink_metadata(path) {
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
         Err(e) => return Err(e),
@@ -217,6 +217,21 @@ fn remove_temporaries_where(
         }
     }
     Ok(removed)
+}
+
+/// The text of `path`, refused past `max` bytes.
+pub fn read_to_string_bounded(path: &Path, max: u64) -> io::Result<String> {
+    let mut text = String::new();
+    std::fs::File::open(path)?
+        .take(max + 1)
+        .read_to_string(&mut text)?;
+    if text.len() as u64 > max {
+        return Err(io::Error::new(
+            io::ErrorKind::FileTooLarge,
+            format!("larger than {max} bytes: not a file of ours"),
+        ));
+    }
+    Ok(text)
 }
 
 #[derive(Debug, thiserror::Error)]

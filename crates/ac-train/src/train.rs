@@ -35,6 +35,55 @@ pub enum TrainError {
     Spec(#[source] f8_plant::SpecError),
     #[error("training config: {0}")]
     Config(#[source] ConfigError),
+    /// Memory that follows from the spec and the config, refused before it is asked for.
+    #[error("{what} = {value} with this spec and config: at most {max} ({hint})")]
+    TooLarge {
+        what: &'static str,
+        value: u128,
+        max: u128,
+        hint: &'static str,
+    },
+}
+
+/// Control steps of one training trajectory, at most.
+pub const MAX_ROLLOUT_STEPS: u128 = 1_000_000;
+/// Entries of a fit's Jacobian (samples x outputs x weights), at most: 2^25 f64 is
+/// 256 MiB; the defaults need about 0.75 M.
+pub const MAX_JACOBIAN_ENTRIES: u128 = 1 << 25;
+
+/// The sizes that a spec and config imply, checked before anything is allocated.
+pub fn check_sizes(spec: &EnvSpec, config: &TrainConfig) -> Result<(), TrainError> {
+    let s = &config.sampling;
+    let steps = |t: f64| (t / spec.dt_s).round() as u128;
+    let rollout = steps(s.rollout_s);
+    if rollout > MAX_ROLLOUT_STEPS {
+        return Err(TrainError::TooLarge {
+            what: "sampling.rollout_s / dt_s",
+            value: rollout,
+            max: MAX_ROLLOUT_STEPS,
+            hint: "a shorter rollout_s or a longer dt_s",
+        });
+    }
+    let per_trajectory = rollout
+        .min(steps(s.sample_until_s).max(1))
+        .div_ceil(s.sample_every_steps as u128);
+    let samples = s.trajectories as u128 * per_trajectory;
+    let n = spec.plant().state_dim();
+    let net = &config.network;
+    let [a1, a2] = net.action_hidden;
+    let [c1, c2] = net.critic_hidden;
+    let weights = |sizes| Network::parameter_count(sizes) as u128;
+    let entries =
+        (samples * weights([n, a1, a2, 1])).max(samples * n as u128 * weights([n, c1, c2, n]));
+    if entries > MAX_JACOBIAN_ENTRIES {
+        return Err(TrainError::TooLarge {
+            what: "training samples x outputs x weights",
+            value: entries,
+            max: MAX_JACOBIAN_ENTRIES,
+            hint: "fewer sampling.trajectories, a larger sample_every_steps or smaller networks",
+        });
+    }
+    Ok(())
 }
 
 /// Input scales of the networks, `[alpha, theta, q, elevator / limit]`: the sizes the
@@ -132,6 +181,7 @@ impl Trainer {
     pub fn new(spec: &EnvSpec, config: &TrainConfig, seed: u64) -> Result<Trainer, TrainError> {
         spec.validate().map_err(TrainError::Spec)?;
         config.validate().map_err(TrainError::Config)?;
+        check_sizes(spec, config)?;
         let problem = Problem::new(spec, config);
         let n = problem.state_dim();
         let limit = problem.dynamics.limit_rad();
@@ -224,7 +274,8 @@ impl Trainer {
         Ok(trainer)
     }
 
-    /// Continue from a checkpoint.
+    /// Continue from a checkpoint (whose sizes [`check_sizes`] has seen: a file may
+    /// name any).
     pub fn from_file(file: PolicyFile) -> Result<Trainer, FormatError> {
         file.validate()?;
         Ok(Trainer {

@@ -217,6 +217,25 @@ fn exit_statuses_tell_input_write_and_lock_failures_apart() {
         "{e}"
     );
     fails(&["train", "--no-such-flag"], 2);
+    // Files that never end are read up to a bound, not until memory runs out.
+    let a = d.join("a.json");
+    for args in [
+        &["eval", "--policy", "/dev/zero"][..],
+        &["train", "--env", "/dev/zero", "--out", s(&a)][..],
+        &["train", "--config", "/dev/zero", "--out", s(&a)][..],
+    ] {
+        let e = fails(args, 2);
+        assert!(e.contains("/dev/zero") && e.contains("larger than"), "{e}");
+    }
+    // A target that is not a regular file is named and left alone, before training.
+    let victim = d.join("victim");
+    std::fs::write(&victim, "precious").unwrap();
+    let link = d.join("link.json");
+    std::os::unix::fs::symlink(&victim, &link).unwrap();
+    let e = fails(&["train", "--out", s(&link)], 1);
+    assert!(e.contains("link.json exists and is a symbolic link"), "{e}");
+    assert_eq!(std::fs::read(&victim).unwrap(), b"precious");
+    assert!(!d.join("link.json.ckpt").exists() && !d.join("link.json.lock").exists());
     // 3: another run holds the lock of this --out; it is left alone.
     let out = d.join("locked.json");
     let lock = RunLock::acquire(&d.join("locked.json.lock")).unwrap();
@@ -240,6 +259,10 @@ fn exit_statuses_tell_input_write_and_lock_failures_apart() {
     let e = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{e}");
     assert!(e.contains("cannot write") && e.contains("h.csv"), "{e}");
+    let out = simulate_from_20_deg(&full, Path::new("/dev/full"));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(e.contains("/dev/full exists and is a device"), "{e}");
 }
 
 /// A tmpfs of `size` mounted on `dir` (needs root), unmounted when dropped.

@@ -132,6 +132,26 @@ fn corrupted_truncated_and_mismatched_files_are_rejected_by_name() {
         rejected(&edit(&|v| v["extra"] = serde_json::json!(1)), "extra"),
         FormatError::UnknownKey { key } if key == "\"extra\""
     ));
+    // A key twice, at the top or deep down, is an error naming it (not the last one
+    // silently).
+    let seed_line = text.lines().find(|l| l.contains("\"seed\":")).unwrap();
+    rejected(
+        &text.replacen(seed_line, &format!("{seed_line}\n{seed_line}"), 1),
+        "duplicate key \"seed\"",
+    );
+    rejected(
+        &text.replacen(
+            "\"cycles_done\":",
+            "\"cycles_done\": 0, \"cycles_done\":",
+            1,
+        ),
+        "duplicate key \"cycles_done\"",
+    );
+    // A fixed-size array takes exactly its size.
+    rejected(
+        &edit(&|v| v["action"]["sizes"] = serde_json::json!([3, 4, 4, 1, 7])),
+        "action: invalid length 5",
+    );
     // A value of megabytes is named, not repeated.
     let long = "k".repeat(1 << 20);
     let e = rejected(

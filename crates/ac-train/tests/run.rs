@@ -157,3 +157,39 @@ fn an_out_under_a_file_is_named() {
     let e = Run::open(&dir.path().join("runs/ac/p.json")).err().unwrap();
     assert!(e.to_string().contains("runs is a file"), "{e}");
 }
+
+#[test]
+fn sizes_that_would_not_fit_in_memory_are_refused_before_allocating() {
+    let spec = EnvSpec::default();
+    let mut config = small_config();
+    config.sampling.trajectories = 10_000;
+    config.sampling.sample_every_steps = 1;
+    config.sampling.rollout_s = 600.0;
+    config.sampling.sample_until_s = 600.0;
+    let e = ac_train::Trainer::new(&spec, &config, 0).err().unwrap();
+    assert!(
+        matches!(e, ac_train::TrainError::TooLarge { what, .. } if what.contains("samples")),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("at most 33554432"), "{e}");
+    // 600 s at 10 us: 60 M steps in one trajectory (f8-plant may come to refuse such a
+    // step itself, which is as good).
+    let mut fine_steps = spec.clone();
+    fine_steps.dt_s = 1e-5;
+    config.sampling.trajectories = 1;
+    config.sampling.sample_every_steps = 100_000;
+    let e = ac_train::Trainer::new(&fine_steps, &config, 0)
+        .err()
+        .unwrap();
+    assert!(
+        matches!(
+            e,
+            ac_train::TrainError::TooLarge {
+                what: "sampling.rollout_s / dt_s",
+                value: 60_000_000,
+                ..
+            } | ac_train::TrainError::Spec(_)
+        ),
+        "{e:?}"
+    );
+}

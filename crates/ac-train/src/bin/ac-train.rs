@@ -19,8 +19,9 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use ac_train::config::MAX_CONFIG_BYTES;
 use ac_train::run::{Run, RunError};
-use ac_train::store::{write_atomically, LockError};
+use ac_train::store::{self, write_atomically, LockError};
 use ac_train::{ConfigError, Policy, PolicyError, TrainConfig};
 use f8_plant::protocol::simulate;
 use f8_plant::report::{protocol_table, TableOptions, PAPER_ALPHA0_DEG};
@@ -105,8 +106,18 @@ enum CliError {
     Policy(#[from] PolicyError),
     #[error(transparent)]
     Config(#[from] ConfigError),
-    #[error(transparent)]
-    Spec(#[from] SpecError),
+    #[error("cannot read env spec {}: {source}", path.display())]
+    ReadSpec {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    Spec {
+        path: PathBuf,
+        #[source]
+        source: SpecError,
+    },
     #[error("{flag} {value}: {rule}")]
     Flag {
         flag: &'static str,
@@ -212,7 +223,7 @@ fn train(
     out: &Path,
     resume: bool,
 ) -> Result<(), CliError> {
-    let spec = env.map(EnvSpec::from_path).transpose()?;
+    let spec = env.map(read_spec).transpose()?;
     let config = config_path.map(TrainConfig::from_path).transpose()?;
     let mut run = Run::open(out)?;
     let mut trainer = if resume {
@@ -301,6 +312,21 @@ fn train(
         last.map_or(0.0, |r| r.critic_residual)
     ))?;
     Ok(())
+}
+
+/// The env spec at `path`, read up to the size of a config (`EnvSpec::from_path` reads
+/// `/dev/zero` until memory runs out).
+fn read_spec(path: &Path) -> Result<EnvSpec, CliError> {
+    let text = store::read_to_string_bounded(path, MAX_CONFIG_BYTES).map_err(|source| {
+        CliError::ReadSpec {
+            path: path.to_path_buf(),
+            source,
+        }
+    })?;
+    EnvSpec::from_toml_str(&text).map_err(|source| CliError::Spec {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// The policy at `path`; with `allow_incomplete` an unfinished one too, said aloud.
