@@ -8,13 +8,19 @@ import errno
 import json
 import os
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import f8stall
-from f8stall._atomic import write_atomically, write_json_atomically, write_text_atomically
+from f8stall._atomic import (
+    STALE_AFTER_S,
+    write_atomically,
+    write_json_atomically,
+    write_text_atomically,
+)
 
 
 @pytest.fixture(scope="module")
@@ -138,3 +144,44 @@ def test_a_full_disk_leaves_the_old_file_whole(tmp_path):
         assert target.read_text() == "new\n"
     finally:
         subprocess.run(["umount", str(disk)], check=True)
+
+
+def test_a_target_that_is_not_a_regular_file_is_refused_by_name(tmp_path):
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    link = tmp_path / "figure.png"
+    link.symlink_to(victim)
+    with pytest.raises(FileExistsError, match="figure.png exists and is a symbolic link"):
+        write_text_atomically(link, "ours")
+    assert link.is_symlink() and victim.read_text() == "precious"
+    with pytest.raises(FileExistsError, match="/dev/full exists and is a device"):
+        write_text_atomically("/dev/full", "ours")
+    with pytest.raises(FileExistsError, match="is a folder"):
+        write_text_atomically(tmp_path, "ours")
+
+
+def test_a_planted_symlink_at_the_old_temporary_name_is_not_followed(tmp_path):
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    for pid in (os.getpid(), os.getppid()):
+        (tmp_path / f".table.csv.tmp-{pid}").symlink_to(victim)
+    write_text_atomically(tmp_path / "table.csv", "ours")
+    assert victim.read_text() == "precious"
+    assert (tmp_path / "table.csv").read_text() == "ours"
+
+
+def test_long_names_and_stale_temporaries(tmp_path):
+    for n in (200, 245, 250, 255):
+        write_text_atomically(tmp_path / ("n" * n), "x")
+    assert len(names(tmp_path)) == 4
+    stale = tmp_path / ".report.json.ab3_y9z1.tmp"
+    fresh = tmp_path / ".report.json.Zq81xA.tmp"
+    other = tmp_path / ".notes.tmp"
+    for p in (stale, fresh, other):
+        p.write_text("half")
+    old = time.time() - 2 * STALE_AFTER_S
+    os.utime(stale, (old, old))
+    os.utime(other, (old, old))
+    write_text_atomically(tmp_path / "report.json", "{}\n")
+    assert not stale.exists()
+    assert fresh.exists() and other.exists(), "a writer may be mid-write; not ours"

@@ -446,3 +446,39 @@ fn every_flag_is_described_in_help() {
         }
     }
 }
+
+#[test]
+fn a_killed_plain_train_leaves_the_previous_policy_byte_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p.json");
+    trained(&EnvSpec::default(), 5).save(&out).unwrap();
+    let before = std::fs::read(&out).unwrap();
+    // Long enough not to finish before the last kill (no early convergence).
+    let mut config = small_config();
+    config.dhp.cycles = 200;
+    config.dhp.action_tolerance_deg = 1e-12;
+    config.dhp.critic_tolerance = 1e-12;
+    let cfg = dir.path().join("long.toml");
+    std::fs::write(&cfg, toml::to_string(&config).unwrap()).unwrap();
+    // Kills during pre-training, at its first checkpoint and during the cycles.
+    for delay_ms in [20, 150, 400, 900, 1600, 2500] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_ac-train"))
+            .args(["train", "--config", s(&cfg), "--seed", "6", "--out", s(&out)])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        assert_eq!(std::fs::read(&out).unwrap(), before, "killed after {delay_ms} ms");
+    }
+    // What the kills left is a checkpoint at most; the next run clears any temporary.
+    drop(Run::open(&out).unwrap());
+    let left = names_in(dir.path());
+    assert!(
+        left.iter()
+            .all(|n| ["long.toml", "p.json", "p.json.ckpt", "p.json.lock"].contains(&n.as_str())),
+        "{left:?}"
+    );
+}
