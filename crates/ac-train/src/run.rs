@@ -163,16 +163,17 @@ impl Run {
         Ok(trainer)
     }
 
-    /// The trainer of [`Run::resume_from`].
-    pub fn resume(&self) -> Result<Trainer, RunError> {
+    /// The trainer of [`Run::resume_from`], and the file it came from.
+    pub fn resume(&self) -> Result<(PathBuf, Trainer), RunError> {
         let (path, file) = self.resume_from()?;
         check_sizes(&file.spec, &file.config)?;
-        Trainer::from_file(file).map_err(|source| {
-            RunError::Policy(PolicyError::Invalid {
+        match Trainer::from_file(file) {
+            Ok(trainer) => Ok((path, trainer)),
+            Err(source) => Err(RunError::Policy(PolicyError::Invalid {
                 path,
                 source: Box::new(source),
-            })
-        })
+            })),
+        }
     }
 
     /// Complete, and its policy file written: nothing left to do.

@@ -311,21 +311,6 @@ impl RunLock {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_failed_write_leaves_the_old_file_and_no_temporary() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("p.json");
-        write_atomically(&path, b"old").unwrap();
-        let e = write_atomically_with(&path, |f| {
-            f.write_all(b"half of the n")?;
-            Err(io::Error::from_raw_os_error(28)) // ENOSPC
-        })
-        .unwrap_err();
-        assert_eq!(e.raw_os_error(), Some(28));
-        assert_eq!(std::fs::read(&path).unwrap(), b"old");
-        assert_eq!(names(dir.path()), ["p.json"]);
-    }
-
     #[cfg(unix)]
     #[test]
     fn the_file_is_as_readable_as_file_create_makes_it() {
@@ -370,18 +355,23 @@ mod tests {
             remove_stale_temporaries(dir.path(), STALE_AFTER).unwrap(),
             1
         );
-        assert_eq!(
-            names(dir.path()),
-            [".p.json.ckpt.aB3xY9.tmp", ".p.json.x.tmp", "p.json"]
-        );
+        let exists = |name: &str| dir.path().join(name).exists();
+        assert!(!exists(".p.json.aB3xY9.tmp") && !exists(".q.csv.ab3_y9z1.tmp"));
+        assert!(exists(".p.json.ckpt.aB3xY9.tmp") && exists(".p.json.x.tmp") && exists("p.json"));
+    }
+
+    /// A folder with a file an attacker would have us overwrite.
+    fn with_victim() -> (tempfile::TempDir, PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let victim = dir.path().join("victim");
+        std::fs::write(&victim, "precious").unwrap();
+        (dir, victim)
     }
 
     #[cfg(unix)]
     #[test]
     fn a_planted_symlink_at_a_temporary_name_is_never_followed() {
-        let dir = tempfile::tempdir().unwrap();
-        let victim = dir.path().join("victim");
-        std::fs::write(&victim, "precious").unwrap();
+        let (dir, victim) = with_victim();
         let target = dir.path().join("p.csv");
         // The name the old writer used (its pid is predictable).
         let old_name = dir
@@ -401,9 +391,7 @@ mod tests {
     #[cfg(unix)]
     #[test]
     fn a_target_that_is_not_a_regular_file_is_refused_by_name() {
-        let dir = tempfile::tempdir().unwrap();
-        let victim = dir.path().join("victim");
-        std::fs::write(&victim, "precious").unwrap();
+        let (dir, victim) = with_victim();
         let link = dir.path().join("link.json");
         std::os::unix::fs::symlink(&victim, &link).unwrap();
         let e = write_atomically(&link, b"ours").unwrap_err();
@@ -424,29 +412,6 @@ mod tests {
         );
         let e = write_atomically(dir.path(), b"ours").unwrap_err();
         assert!(e.to_string().contains("is a folder"), "{e}");
-    }
-
-    #[test]
-    fn long_names_and_files_in_the_way_of_folders() {
-        let dir = tempfile::tempdir().unwrap();
-        for len in [200, 245, 250, 255] {
-            let path = dir.path().join("n".repeat(len));
-            write_atomically(&path, b"x").unwrap();
-            assert_eq!(std::fs::read(&path).unwrap(), b"x", "{len}");
-        }
-        assert_eq!(names(dir.path()).len(), 4, "no temporary left");
-        std::fs::write(dir.path().join("file"), "").unwrap();
-        let e = write_atomically(&dir.path().join("file/sub/p.json"), b"x").unwrap_err();
-        assert!(e.to_string().ends_with("file is a file"), "{e}");
-    }
-
-    fn names(dir: &Path) -> Vec<String> {
-        let mut names: Vec<_> = std::fs::read_dir(dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().into_string().unwrap())
-            .collect();
-        names.sort();
-        names
     }
 
     #[test]

@@ -53,37 +53,43 @@ pub const MAX_JACOBIAN_ENTRIES: u128 = 1 << 25;
 
 /// The sizes that a spec and config imply, checked before anything is allocated.
 pub fn check_sizes(spec: &EnvSpec, config: &TrainConfig) -> Result<(), TrainError> {
+    let at_most = |what, value, max, hint| {
+        if value <= max {
+            Ok(())
+        } else {
+            Err(TrainError::TooLarge {
+                what,
+                value,
+                max,
+                hint,
+            })
+        }
+    };
     let s = &config.sampling;
     let steps = |t: f64| (t / spec.dt_s).round() as u128;
     let rollout = steps(s.rollout_s);
-    if rollout > MAX_ROLLOUT_STEPS {
-        return Err(TrainError::TooLarge {
-            what: "sampling.rollout_s / dt_s",
-            value: rollout,
-            max: MAX_ROLLOUT_STEPS,
-            hint: "a shorter rollout_s or a longer dt_s",
-        });
-    }
+    at_most(
+        "sampling.rollout_s / dt_s",
+        rollout,
+        MAX_ROLLOUT_STEPS,
+        "a shorter rollout_s or a longer dt_s",
+    )?;
     let per_trajectory = rollout
         .min(steps(s.sample_until_s).max(1))
         .div_ceil(s.sample_every_steps as u128);
     let samples = s.trajectories as u128 * per_trajectory;
     let n = spec.plant().state_dim();
-    let net = &config.network;
-    let [a1, a2] = net.action_hidden;
-    let [c1, c2] = net.critic_hidden;
+    let [a1, a2] = config.network.action_hidden;
+    let [c1, c2] = config.network.critic_hidden;
     let weights = |sizes| Network::parameter_count(sizes) as u128;
     let entries =
         (samples * weights([n, a1, a2, 1])).max(samples * n as u128 * weights([n, c1, c2, n]));
-    if entries > MAX_JACOBIAN_ENTRIES {
-        return Err(TrainError::TooLarge {
-            what: "training samples x outputs x weights",
-            value: entries,
-            max: MAX_JACOBIAN_ENTRIES,
-            hint: "fewer sampling.trajectories, a larger sample_every_steps or smaller networks",
-        });
-    }
-    Ok(())
+    at_most(
+        "training samples x outputs x weights",
+        entries,
+        MAX_JACOBIAN_ENTRIES,
+        "fewer sampling.trajectories, a larger sample_every_steps or smaller networks",
+    )
 }
 
 /// Input scales of the networks, `[alpha, theta, q, elevator / limit]`: the sizes the

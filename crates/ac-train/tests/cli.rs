@@ -59,6 +59,11 @@ fn small_config_file(dir: &Path) -> PathBuf {
     path
 }
 
+/// `train` on the configuration `cfg`, seed 5.
+fn train_small<'a>(cfg: &'a Path, out: &'a Path) -> [&'a str; 7] {
+    ["train", "--config", s(cfg), "--seed", "5", "--out", s(out)]
+}
+
 /// A checkpoint as an interrupted run leaves it, after `cycles` cycles.
 fn checkpoint_after(cycles: usize, seed: u64, path: &Path) {
     let mut t = Trainer::new(&EnvSpec::default(), &small_config(), seed).unwrap();
@@ -73,15 +78,7 @@ fn the_binary_resumes_a_checkpoint_bit_identically() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = small_config_file(dir.path());
     let full = dir.path().join("full.json");
-    succeeds(&[
-        "train",
-        "--config",
-        s(&cfg),
-        "--seed",
-        "5",
-        "--out",
-        s(&full),
-    ]);
+    succeeds(&train_small(&cfg, &full));
     // Finished: the policy and the lock, no checkpoint.
     assert_eq!(
         names_in(dir.path()),
@@ -100,15 +97,7 @@ fn the_binary_resumes_a_checkpoint_bit_identically() {
     assert!(e.contains("--seed 6") && e.contains("seed 5"), "{e}");
     // A fresh run over an interrupted one says what it discards.
     checkpoint_after(1, 5, &dir.path().join("part.json.ckpt"));
-    let out = succeeds(&[
-        "train",
-        "--config",
-        s(&cfg),
-        "--seed",
-        "5",
-        "--out",
-        s(&part),
-    ]);
+    let out = succeeds(&train_small(&cfg, &part));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("discarding the checkpoint"), "{stderr}");
     assert_eq!(std::fs::read(&part).unwrap(), std::fs::read(&full).unwrap());
@@ -313,7 +302,7 @@ fn a_full_disk_stops_training_with_status_1_and_the_checkpoint_whole() {
         checkpoint_after(1, 5, &disk.join("p.json.ckpt"));
         let before = std::fs::read(disk.join("p.json.ckpt")).unwrap();
         let mut run = Run::open(&out).unwrap().with_writer(writer);
-        let mut trainer = run.resume().unwrap();
+        let (_, mut trainer) = run.resume().unwrap();
         let e = run.train(&mut trainer, |_, _| {}).unwrap_err();
         assert!(matches!(e, RunError::Policy(_)), "{e:?}");
         assert!(e.to_string().contains("No space left on device"), "{e}");
@@ -324,7 +313,7 @@ fn a_full_disk_stops_training_with_status_1_and_the_checkpoint_whole() {
         assert_eq!(std::fs::read(disk.join("p.json.ckpt")).unwrap(), before);
         drop(run);
         let mut run = Run::open(&out).unwrap();
-        let mut trainer = run.resume().unwrap();
+        let (_, mut trainer) = run.resume().unwrap();
         run.train(&mut trainer, |_, _| {}).unwrap();
         assert_eq!(std::fs::read_to_string(&out).unwrap(), expected);
         return;
@@ -463,7 +452,15 @@ fn a_killed_plain_train_leaves_the_previous_policy_byte_identical() {
     // Kills during pre-training, at its first checkpoint and during the cycles.
     for delay_ms in [20, 150, 400, 900, 1600, 2500] {
         let mut child = Command::new(env!("CARGO_BIN_EXE_ac-train"))
-            .args(["train", "--config", s(&cfg), "--seed", "6", "--out", s(&out)])
+            .args([
+                "train",
+                "--config",
+                s(&cfg),
+                "--seed",
+                "6",
+                "--out",
+                s(&out),
+            ])
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
             .spawn()
@@ -471,7 +468,11 @@ fn a_killed_plain_train_leaves_the_previous_policy_byte_identical() {
         std::thread::sleep(std::time::Duration::from_millis(delay_ms));
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
-        assert_eq!(std::fs::read(&out).unwrap(), before, "killed after {delay_ms} ms");
+        assert_eq!(
+            std::fs::read(&out).unwrap(),
+            before,
+            "killed after {delay_ms} ms"
+        );
     }
     // What the kills left is a checkpoint at most; the next run clears any temporary.
     drop(Run::open(&out).unwrap());

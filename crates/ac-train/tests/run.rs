@@ -71,7 +71,7 @@ fn a_failed_write_stops_the_run_at_once_and_a_resume_loses_nothing() {
 
         // Space again: the resumed run ends bit for bit where an uninterrupted one does.
         let mut run = Run::open(&out).unwrap();
-        let mut trainer = run.resume().unwrap();
+        let (_, mut trainer) = run.resume().unwrap();
         run.train(&mut trainer, |_, _| {}).unwrap();
         assert_eq!(
             std::fs::read_to_string(&out).unwrap(),
@@ -114,12 +114,17 @@ fn resume_takes_the_checkpoint_then_an_old_style_policy_file() {
     let mut t = ac_train::Trainer::new(&EnvSpec::default(), &small_config(), 4).unwrap();
     t.run_cycle();
     t.to_file().save(&out).unwrap();
-    let resumed = run.resume().unwrap();
+    let (from, resumed) = run.resume().unwrap();
+    assert_eq!(from, out);
     assert_eq!(resumed.training.cycles_done, 1);
     // The checkpoint wins over the policy file.
     t.run_cycle();
     t.to_file().save(&run.files().checkpoint).unwrap();
-    assert_eq!(run.resume().unwrap().training.cycles_done, 2);
+    let (from, resumed) = run.resume().unwrap();
+    assert_eq!(
+        (from, resumed.training.cycles_done),
+        (run.files().checkpoint.clone(), 2)
+    );
     // A corrupted checkpoint is named, not skipped.
     std::fs::write(&run.files().checkpoint, "{\"schema\": ").unwrap();
     let e = run.resume().err().unwrap();

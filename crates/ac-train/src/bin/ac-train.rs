@@ -227,8 +227,7 @@ fn train(
     let config = config_path.map(TrainConfig::from_path).transpose()?;
     let mut run = Run::open(out)?;
     let mut trainer = if resume {
-        let trainer = run.resume()?;
-        let checkpoint = run.files().checkpoint.clone();
+        let (checkpoint, trainer) = run.resume()?;
         let conflict = |flag, given: String, recorded: String| CliError::ResumeConflict {
             flag,
             given,
