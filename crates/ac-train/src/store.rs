@@ -90,7 +90,15 @@ fn create_temp(dir: &Path, name: &str, random_chars: usize) -> io::Result<NamedT
 /// device node (`--out /dev/full`) or a folder would replace it, not write to it.
 pub fn check_target(path: &Path) -> io::Result<()> {
     let kind = match std::fs::symlink_metadata(path) {
-        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+        // Not there (a file on the way: making the folder names it).
+        Err(e)
+            if matches!(
+                e.kind(),
+                io::ErrorKind::NotFound | io::ErrorKind::NotADirectory
+            ) =>
+        {
+            return Ok(())
+        }
         Err(e) => return Err(e),
         Ok(m) if m.file_type().is_file() => return Ok(()),
         Ok(m) if m.file_type().is_symlink() => "a symbolic link",
