@@ -378,7 +378,7 @@ fn initial_states_are_bounded_by_the_policy_spec() {
 }
 
 #[test]
-fn a_full_stdout_is_an_error_not_a_panic() {
+fn a_full_or_closed_stdout_is_an_error_not_a_panic() {
     let dir = tempfile::tempdir().unwrap();
     let full = dir.path().join("full.json");
     trained(&EnvSpec::default(), 5).save(&full).unwrap();
@@ -410,6 +410,18 @@ fn a_full_stdout_is_an_error_not_a_panic() {
         );
         assert!(!stderr.contains("panicked"), "{stderr}");
     }
+    // A closed pipe (`ac-train eval | head -0`): the reader is gone before the table.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ac-train"))
+        .args(["eval", "--policy", s(&full), "--alpha0-deg", "20"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("Broken pipe"), "{stderr}");
 }
 
 #[test]
