@@ -174,11 +174,10 @@ fn sync_folder(dir: &Path) {
     let _ = dir;
 }
 
-/// Removes our temporary files in `dir` untouched for `min_age` or longer (all of them
-/// with `Duration::ZERO`: only for a caller that holds the lock of every writer of the
-/// folder's targets, or of the targets it names, see [`remove_temporaries_of`]).
+/// Removes our temporary files in `dir` untouched for `min_age` or longer: a writer
+/// that leaves one that long was killed.
 pub fn remove_stale_temporaries(dir: &Path, min_age: Duration) -> io::Result<usize> {
-    remove_temporaries_where(dir, |name, age| is_our_temporary(name) && age >= min_age)
+    remove_temporaries_where(dir, |_, age| age >= min_age)
 }
 
 /// Removes every temporary file of `targets` (one folder) whatever its age: for a
@@ -192,14 +191,15 @@ pub fn remove_temporaries_of(targets: &[&Path]) -> io::Result<usize> {
         .map(|t| file_name(t).map(|n| temp_prefix(&n)))
         .collect::<io::Result<Vec<_>>>()?;
     remove_temporaries_where(&folder_of(first), |name, _| {
-        is_our_temporary(name)
-            && prefixes.iter().any(|p| {
-                name.strip_prefix(p.as_str())
-                    .is_some_and(|rest| !rest.trim_end_matches(TMP_SUFFIX).contains('.'))
-            })
+        prefixes.iter().any(|p| {
+            name.strip_prefix(p.as_str())
+                .is_some_and(|rest| !rest.trim_end_matches(TMP_SUFFIX).contains('.'))
+        })
     })
 }
 
+/// Our temporary files in `dir` that `remove(name, age)` picks, removed; one that its
+/// writer renames or removes meanwhile is not an error.
 fn remove_temporaries_where(
     dir: &Path,
     remove: impl Fn(&str, Duration) -> bool,
@@ -213,15 +213,23 @@ fn remove_temporaries_where(
         if !is_our_temporary(name) {
             continue;
         }
-        let meta = entry.metadata()?;
+        let meta = match entry.metadata() {
+            Err(e) if e.kind() == io::ErrorKind::NotFound => continue,
+            other => other?,
+        };
         let age = meta
             .modified()
             .ok()
             .and_then(|m| now.duration_since(m).ok())
             .unwrap_or(Duration::ZERO);
         if meta.is_file() && remove(name, age) {
-            std::fs::remove_file(entry.path())?;
-            removed += 1;
+            match std::fs::remove_file(entry.path()) {
+                Err(e) if e.kind() == io::ErrorKind::NotFound => {}
+                other => {
+                    other?;
+                    removed += 1;
+                }
+            }
         }
     }
     Ok(removed)
