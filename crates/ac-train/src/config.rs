@@ -1,19 +1,52 @@
 //! The training configuration: TOML, unknown keys rejected, every value defaulted
 //! (`configs/ac-train.toml` lists them all with their meaning).
 
-use std::path::Path;
+use std::fmt;
+use std::ops::RangeInclusive;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use crate::fit::{FitConfig, Optimizer};
+use crate::store::read_to_string_bounded;
+
+/// A config (or env spec) file is read up to this size; the documented one is 6 KiB.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+use crate::quote;
+
+/// `[T; N]` from exactly N elements: serde's own fixed-size arrays take the first N
+/// of a longer TOML array and drop the rest without a word.
+macro_rules! exact_array {
+    ($name:ident, $n:literal, $key:literal) => {
+        fn $name<'de, D, T>(d: D) -> Result<[T; $n], D::Error>
+        where
+            D: serde::Deserializer<'de>,
+            T: Deserialize<'de>,
+        {
+            let v = Vec::<T>::deserialize(d)?;
+            let len = v.len();
+            v.try_into().map_err(|_| {
+                serde::de::Error::invalid_length(
+                    len,
+                    &concat!("exactly ", $n, " elements for ", $key),
+                )
+            })
+        }
+    };
+}
+
+exact_array!(action_hidden, 2, "network.action_hidden");
+exact_array!(critic_hidden, 2, "network.critic_hidden");
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
     /// Hidden layer widths of the action network (the paper: 4, 4).
+    #[serde(deserialize_with = "action_hidden")]
     pub action_hidden: [usize; 2],
     /// Hidden layer widths of the critic (the paper: 6, 6; 8, 8 by default: with 6, 6
     /// the critic's fit stalls in a local minimum for some seeds, see the README).
+    #[serde(deserialize_with = "critic_hidden")]
     pub critic_hidden: [usize; 2],
 }
 
@@ -161,83 +194,205 @@ impl Default for TrainConfig {
     }
 }
 
-fn positive(key: &str, v: f64) -> Result<(), String> {
+/// What is wrong with a training configuration; every variant names the key or the
+/// file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// Not TOML, an unknown key, or a value of the wrong type.
+    #[error("malformed training config: {0}")]
+    Syntax(String),
+    /// A value outside its range: `key = value: rule`.
+    #[error("{key} = {value}: {rule}")]
+    Invalid {
+        key: String,
+        value: String,
+        rule: &'static str,
+    },
+    #[error("cannot read config {}: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    InFile {
+        path: PathBuf,
+        #[source]
+        source: Box<ConfigError>,
+    },
+}
+
+impl ConfigError {
+    pub(crate) fn invalid(
+        key: impl Into<String>,
+        value: impl fmt::Debug,
+        rule: &'static str,
+    ) -> Self {
+        ConfigError::Invalid {
+            key: key.into(),
+            value: format!("{value:?}"),
+            rule,
+        }
+    }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(format!("{key} = {v}: must be a positive finite number"))
+        Err(ConfigError::invalid(
+            key,
+            v,
+            "must be a positive finite number",
+        ))
     }
 }
 
-fn at_least_one(key: &str, v: usize) -> Result<(), String> {
-    if v >= 1 {
+/// Counts and sizes are bounded: memory and time follow from them, and a typo
+/// (`trajectories = 1000000000`) must be an error, not an abort in an allocation.
+fn count_in(
+    key: &str,
+    v: usize,
+    range: RangeInclusive<usize>,
+    rule: &'static str,
+) -> Result<(), ConfigError> {
+    if range.contains(&v) {
         Ok(())
     } else {
-        Err(format!("{key} = {v}: must be at least 1"))
+        Err(ConfigError::invalid(key, v, rule))
     }
+}
+
+fn seconds_up_to(key: &str, v: f64, max: f64, rule: &'static str) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 && v <= max {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(key, v, rule))
+    }
+}
+
+/// The largest values of the bounded counts (the defaults are far below).
+pub mod limits {
+    pub const HIDDEN_WIDTH: usize = 256;
+    pub const TRAJECTORIES: usize = 10_000;
+    pub const ROLLOUT_S: f64 = 600.0;
+    pub const SAMPLE_EVERY_STEPS: usize = 100_000;
+    pub const CYCLES: usize = 10_000;
+    pub const ACTION_GRID_POINTS: usize = 10_000;
+    pub const ACTION_ITERATIONS: usize = 1_000;
+    pub const FIT_ITERATIONS: usize = 100_000;
+    pub const ADAM_BATCH_SIZE: usize = 1_000_000;
 }
 
 impl TrainConfig {
-    pub fn from_toml_str(text: &str) -> Result<TrainConfig, String> {
+    pub fn from_toml_str(text: &str) -> Result<TrainConfig, ConfigError> {
         let c: TrainConfig =
-            toml::from_str(text).map_err(|e| format!("malformed training config: {e}"))?;
+            toml::from_str(text).map_err(|e| ConfigError::Syntax(quote::toml_error(text, &e)))?;
         c.validate()?;
         Ok(c)
     }
 
-    pub fn from_path(path: &Path) -> Result<TrainConfig, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read config {}: {e}", path.display()))?;
-        TrainConfig::from_toml_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    /// At most [`MAX_CONFIG_BYTES`] are read.
+    pub fn from_path(path: &Path) -> Result<TrainConfig, ConfigError> {
+        let text =
+            read_to_string_bounded(path, MAX_CONFIG_BYTES).map_err(|source| ConfigError::Read {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        TrainConfig::from_toml_str(&text).map_err(|e| ConfigError::InFile {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        })
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let n = &self.network;
         for (key, h) in [
             ("network.action_hidden", n.action_hidden),
             ("network.critic_hidden", n.critic_hidden),
         ] {
-            if h.contains(&0) || h.iter().any(|&w| w > 256) {
-                return Err(format!("{key} = {h:?}: widths must be in 1..=256"));
+            if h.contains(&0) || h.iter().any(|&w| w > limits::HIDDEN_WIDTH) {
+                return Err(ConfigError::invalid(key, h, "widths must be in 1..=256"));
             }
         }
         let s = &self.sampling;
-        at_least_one("sampling.trajectories", s.trajectories)?;
-        at_least_one("sampling.sample_every_steps", s.sample_every_steps)?;
-        positive("sampling.rollout_s", s.rollout_s)?;
+        count_in(
+            "sampling.trajectories",
+            s.trajectories,
+            1..=limits::TRAJECTORIES,
+            "must be in 1..=10000",
+        )?;
+        count_in(
+            "sampling.sample_every_steps",
+            s.sample_every_steps,
+            1..=limits::SAMPLE_EVERY_STEPS,
+            "must be in 1..=100000",
+        )?;
+        seconds_up_to(
+            "sampling.rollout_s",
+            s.rollout_s,
+            limits::ROLLOUT_S,
+            "must be in (0, 600] s",
+        )?;
         if !(s.envelope_margin_deg.is_finite() && s.envelope_margin_deg >= 0.0) {
-            return Err(format!(
-                "sampling.envelope_margin_deg = {}: must be >= 0 (0: always the full range)",
-                s.envelope_margin_deg
+            return Err(ConfigError::invalid(
+                "sampling.envelope_margin_deg",
+                s.envelope_margin_deg,
+                "must be >= 0 (0: always the full range)",
             ));
         }
         positive("sampling.recovered_within_deg", s.recovered_within_deg)?;
-        positive("sampling.sample_until_s", s.sample_until_s)?;
+        seconds_up_to(
+            "sampling.sample_until_s",
+            s.sample_until_s,
+            limits::ROLLOUT_S,
+            "must be in (0, 600] s",
+        )?;
         positive("sampling.domain_margin_deg", s.domain_margin_deg)?;
+        positive("sampling.domain_alpha_deg", s.domain_alpha_deg)?;
         if !(s.alpha0_max_deg.is_finite()
             && s.alpha0_max_deg > 0.0
             && s.alpha0_max_deg < s.domain_alpha_deg)
         {
-            return Err(format!(
-                "sampling.alpha0_max_deg = {}: must be positive and below sampling.domain_alpha_deg = {}",
-                s.alpha0_max_deg, s.domain_alpha_deg
+            return Err(ConfigError::invalid(
+                "sampling.alpha0_max_deg",
+                s.alpha0_max_deg,
+                "must be positive and below sampling.domain_alpha_deg",
             ));
         }
-        positive("sampling.domain_alpha_deg", s.domain_alpha_deg)?;
         let d = &self.dhp;
+        count_in(
+            "dhp.cycles",
+            d.cycles,
+            1..=limits::CYCLES,
+            "must be in 1..=10000",
+        )?;
+        count_in(
+            "dhp.action_grid_points",
+            d.action_grid_points,
+            0..=limits::ACTION_GRID_POINTS,
+            "must be in 0..=10000 (below 2: no grid)",
+        )?;
         positive("dhp.action_tolerance_deg", d.action_tolerance_deg)?;
         positive("dhp.critic_tolerance", d.critic_tolerance)?;
         if !(0.0..=1.0).contains(&d.trace_decay) {
-            return Err(format!(
-                "dhp.trace_decay = {}: must be in [0, 1]",
-                d.trace_decay
+            return Err(ConfigError::invalid(
+                "dhp.trace_decay",
+                d.trace_decay,
+                "must be in [0, 1]",
             ));
         }
-        at_least_one("dhp.action_iterations", d.action_iterations)?;
+        count_in(
+            "dhp.action_iterations",
+            d.action_iterations,
+            1..=limits::ACTION_ITERATIONS,
+            "must be in 1..=1000",
+        )?;
         if !(d.target_overshoot.is_finite() && d.target_overshoot >= 1.0) {
-            return Err(format!(
-                "dhp.target_overshoot = {}: must be at least 1",
-                d.target_overshoot
+            return Err(ConfigError::invalid(
+                "dhp.target_overshoot",
+                d.target_overshoot,
+                "must be at least 1",
             ));
         }
         positive("dhp.lag_command_weight", d.lag_command_weight)?;
@@ -245,8 +400,10 @@ impl TrainConfig {
         self.critic_fit.validate("critic_fit")?;
         let e = self.progress.envelope_step_deg;
         if !(e.is_finite() && e >= 0.0) {
-            return Err(format!(
-                "progress.envelope_step_deg = {e}: must be >= 0 (0 turns the scan off)"
+            return Err(ConfigError::invalid(
+                "progress.envelope_step_deg",
+                e,
+                "must be >= 0 (0 turns the scan off)",
             ));
         }
         Ok(())
@@ -268,15 +425,67 @@ mod tests {
 
     #[test]
     fn bad_values_and_unknown_keys_are_named() {
-        let e = TrainConfig::from_toml_str("[dhp]\ntrace_decay = 1.5\n").unwrap_err();
-        assert!(e.contains("dhp.trace_decay = 1.5"), "{e}");
-        let e = TrainConfig::from_toml_str("[dhp]\ncycels = 3\n").unwrap_err();
-        assert!(e.contains("cycels"), "{e}");
-        let e = TrainConfig::from_toml_str("[network]\naction_hidden = [0, 4]\n").unwrap_err();
-        assert!(e.contains("network.action_hidden"), "{e}");
-        let e = TrainConfig::from_toml_str("[action_fit]\noptimizer = \"sgd\"\n").unwrap_err();
-        assert!(e.contains("sgd"), "{e}");
-        let e = TrainConfig::from_toml_str("[sampling]\nrollout_s = -1.0\n").unwrap_err();
-        assert!(e.contains("sampling.rollout_s = -1"), "{e}");
+        let err = |text: &str| TrainConfig::from_toml_str(text).unwrap_err();
+        assert!(matches!(
+            err("[dhp]\ntrace_decay = 1.5\n"),
+            ConfigError::Invalid { key, value, .. } if key == "dhp.trace_decay" && value == "1.5"
+        ));
+        for (text, needle) in [
+            (
+                "[dhp]\ntrace_decay = 1.5\n",
+                "dhp.trace_decay = 1.5: must be in [0, 1]",
+            ),
+            (
+                "[dhp]\ncycels = 3\n",
+                "line 2, column 1: unknown field `cycels`",
+            ),
+            (
+                "[network]\naction_hidden = [0, 4]\n",
+                "network.action_hidden = [0, 4]",
+            ),
+            ("[action_fit]\noptimizer = \"sgd\"\n", "sgd"),
+            (
+                "[sampling]\nrollout_s = -1.0\n",
+                "sampling.rollout_s = -1.0",
+            ),
+            (
+                "[critic_fit]\nadam_batch_size = 0\n",
+                "critic_fit.adam_batch_size = 0",
+            ),
+        ] {
+            let e = err(text).to_string();
+            assert!(e.contains(needle), "{needle:?} not in {e:?}");
+        }
+    }
+
+    #[test]
+    fn a_long_unknown_key_is_cut_in_the_message() {
+        let key = "k".repeat(5000);
+        let e = TrainConfig::from_toml_str(&format!("[dhp]\n{key} = 1\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(&"k".repeat(80)), "{e}");
+        assert!(!e.contains(&"k".repeat(81)), "{e}");
+        assert!(e.len() < 1000, "{} chars", e.len());
+    }
+
+    #[test]
+    fn a_file_error_names_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.toml");
+        std::fs::write(&path, "[dhp]\ncycles = 0.5\n").unwrap();
+        let e = TrainConfig::from_path(&path).unwrap_err();
+        assert!(
+            matches!(&e, ConfigError::InFile { source, .. } if matches!(**source, ConfigError::Syntax(_)))
+        );
+        assert!(
+            e.to_string().starts_with(&path.display().to_string()),
+            "{e}"
+        );
+        let e = TrainConfig::from_path(&dir.path().join("none.toml")).unwrap_err();
+        assert!(
+            matches!(&e, ConfigError::Read { source, .. } if source.kind() == std::io::ErrorKind::NotFound)
+        );
+        assert!(e.to_string().contains("none.toml"), "{e}");
     }
 }

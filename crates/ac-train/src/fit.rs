@@ -10,6 +10,8 @@ use rand::seq::SliceRandom;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::config::limits::{ADAM_BATCH_SIZE, FIT_ITERATIONS};
+use crate::config::ConfigError;
 use crate::net::Network;
 
 /// Inputs and targets, sample-major.
@@ -92,21 +94,45 @@ impl Default for FitConfig {
 }
 
 impl FitConfig {
-    pub fn validate(&self, section: &str) -> Result<(), String> {
+    pub fn validate(&self, section: &str) -> Result<(), ConfigError> {
+        let key = |name: &str| format!("{section}.{name}");
+        for (name, v, max, rule) in [
+            (
+                "lm_iterations",
+                self.lm_iterations,
+                FIT_ITERATIONS,
+                "must be in 1..=100000",
+            ),
+            (
+                "adam_epochs",
+                self.adam_epochs,
+                FIT_ITERATIONS,
+                "must be in 1..=100000",
+            ),
+            (
+                "adam_batch_size",
+                self.adam_batch_size,
+                ADAM_BATCH_SIZE,
+                "must be in 1..=1000000",
+            ),
+        ] {
+            if !(1..=max).contains(&v) {
+                return Err(ConfigError::invalid(key(name), v, rule));
+            }
+        }
         if !(self.lm_damping.is_finite() && self.lm_damping > 0.0) {
-            return Err(format!(
-                "{section}.lm_damping = {}: must be positive",
-                self.lm_damping
+            return Err(ConfigError::invalid(
+                key("lm_damping"),
+                self.lm_damping,
+                "must be positive",
             ));
         }
         if !(self.adam_learning_rate.is_finite() && self.adam_learning_rate > 0.0) {
-            return Err(format!(
-                "{section}.adam_learning_rate = {}: must be positive",
-                self.adam_learning_rate
+            return Err(ConfigError::invalid(
+                key("adam_learning_rate"),
+                self.adam_learning_rate,
+                "must be positive",
             ));
-        }
-        if self.adam_batch_size == 0 {
-            return Err(format!("{section}.adam_batch_size = 0: must be at least 1"));
         }
         Ok(())
     }

@@ -15,7 +15,7 @@ use f8_plant::envelope::{envelope, EnvelopeOptions};
 use f8_plant::lqr::dlqr;
 use f8_plant::{EnvSpec, PlantState};
 
-use crate::config::TrainConfig;
+use crate::config::{ConfigError, TrainConfig};
 use crate::dhp::{
     action_target, costate_targets, policy, rollout, ActionLaw, ActionSearch, Costate, Dynamics,
     LinearAction, LinearCostate, PlantDynamics, Rollout, Utility,
@@ -24,8 +24,73 @@ use crate::fit::{fit, Dataset};
 use crate::laws::{ActionNet, CriticNet};
 use crate::net::{Network, Origin};
 use crate::policy::{
-    CycleRecord, Policy, PolicyFile, PretrainRecord, TrainingState, SCHEMA, SCHEMA_VERSION,
+    CycleRecord, FormatError, Policy, PolicyFile, PretrainRecord, TrainingState, SCHEMA,
+    SCHEMA_VERSION,
 };
+
+/// A spec or configuration a training cannot start from.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("env spec: {0}")]
+    Spec(#[source] f8_plant::SpecError),
+    #[error("training config: {0}")]
+    Config(#[source] ConfigError),
+    /// Memory that follows from the spec and the config, refused before it is asked for.
+    #[error("{what} = {value} with this spec and config: at most {max} ({hint})")]
+    TooLarge {
+        what: &'static str,
+        value: u128,
+        max: u128,
+        hint: &'static str,
+    },
+}
+
+/// Control steps of one training trajectory, at most.
+pub const MAX_ROLLOUT_STEPS: u128 = 1_000_000;
+/// Entries of a fit's Jacobian (samples x outputs x weights), at most: 2^25 f64 is
+/// 256 MiB; the defaults need about 0.75 M.
+pub const MAX_JACOBIAN_ENTRIES: u128 = 1 << 25;
+
+/// The sizes that a spec and config imply, checked before anything is allocated.
+pub fn check_sizes(spec: &EnvSpec, config: &TrainConfig) -> Result<(), TrainError> {
+    let at_most = |what, value, max, hint| {
+        if value <= max {
+            Ok(())
+        } else {
+            Err(TrainError::TooLarge {
+                what,
+                value,
+                max,
+                hint,
+            })
+        }
+    };
+    let s = &config.sampling;
+    let steps = |t: f64| (t / spec.dt_s).round() as u128;
+    let rollout = steps(s.rollout_s);
+    at_most(
+        "sampling.rollout_s / dt_s",
+        rollout,
+        MAX_ROLLOUT_STEPS,
+        "a shorter rollout_s or a longer dt_s",
+    )?;
+    let per_trajectory = rollout
+        .min(steps(s.sample_until_s).max(1))
+        .div_ceil(s.sample_every_steps as u128);
+    let samples = s.trajectories as u128 * per_trajectory;
+    let n = spec.plant().state_dim();
+    let [a1, a2] = config.network.action_hidden;
+    let [c1, c2] = config.network.critic_hidden;
+    let weights = |sizes| Network::parameter_count(sizes) as u128;
+    let entries =
+        (samples * weights([n, a1, a2, 1])).max(samples * n as u128 * weights([n, c1, c2, n]));
+    at_most(
+        "training samples x outputs x weights",
+        entries,
+        MAX_JACOBIAN_ENTRIES,
+        "fewer sampling.trajectories, a larger sample_every_steps or smaller networks",
+    )
+}
 
 /// Input scales of the networks, `[alpha, theta, q, elevator / limit]`: the sizes the
 /// states reach in a recovery from the stall region (rad, rad, rad/s).
@@ -119,9 +184,10 @@ pub struct Trainer {
 impl Trainer {
     /// Fresh networks, pre-trained on the LQR solution so that the first policy is
     /// admissible.
-    pub fn new(spec: &EnvSpec, config: &TrainConfig, seed: u64) -> Result<Trainer, String> {
-        spec.validate().map_err(|e| e.to_string())?;
-        config.validate()?;
+    pub fn new(spec: &EnvSpec, config: &TrainConfig, seed: u64) -> Result<Trainer, TrainError> {
+        spec.validate().map_err(TrainError::Spec)?;
+        config.validate().map_err(TrainError::Config)?;
+        check_sizes(spec, config)?;
         let problem = Problem::new(spec, config);
         let n = problem.state_dim();
         let limit = problem.dynamics.limit_rad();
@@ -214,8 +280,9 @@ impl Trainer {
         Ok(trainer)
     }
 
-    /// Continue from a checkpoint.
-    pub fn from_file(file: PolicyFile) -> Result<Trainer, String> {
+    /// Continue from a checkpoint (whose sizes [`check_sizes`] has seen: a file may
+    /// name any).
+    pub fn from_file(file: PolicyFile) -> Result<Trainer, FormatError> {
         file.validate()?;
         Ok(Trainer {
             problem: Problem::new(&file.spec, &file.config),
@@ -426,11 +493,28 @@ impl Trainer {
         }
     }
 
-    /// Cycles until complete; `on_cycle` sees the trainer after each (to checkpoint it).
+    /// Cycles until complete; `on_cycle` sees the trainer after each.
     pub fn train(&mut self, mut on_cycle: impl FnMut(&Trainer, &CycleRecord)) {
+        let result = self.try_train(|t, r| {
+            on_cycle(t, r);
+            Ok::<(), std::convert::Infallible>(())
+        });
+        match result {
+            Ok(()) => {}
+            Err(never) => match never {},
+        }
+    }
+
+    /// Cycles until complete or until `on_cycle` (which checkpoints) fails: a run that
+    /// cannot save its progress stops at once instead of training on for nothing.
+    pub fn try_train<E>(
+        &mut self,
+        mut on_cycle: impl FnMut(&Trainer, &CycleRecord) -> Result<(), E>,
+    ) -> Result<(), E> {
         while !self.training.complete {
             let record = self.run_cycle();
-            on_cycle(self, &record);
+            on_cycle(self, &record)?;
         }
+        Ok(())
     }
 }

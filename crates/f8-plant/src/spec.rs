@@ -34,9 +34,25 @@ pub const BUILTIN_SPEC_SOURCES: [(&str, &str); 3] = [
 #[serde(deny_unknown_fields)]
 pub struct InitialState {
     /// `[low, high]`, drawn uniformly.
+    #[serde(deserialize_with = "low_high")]
     pub alpha_deg: [f64; 2],
+    #[serde(deserialize_with = "low_high")]
     pub theta_deg: [f64; 2],
+    #[serde(deserialize_with = "low_high")]
     pub pitch_rate_deg_s: [f64; 2],
+}
+
+/// A `[low, high]` pair, exactly two numbers: serde's own `[f64; 2]` would read the
+/// first two of a longer list and drop the rest without a word.
+fn low_high<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+    let values: Vec<f64> = Deserialize::deserialize(d)?;
+    match values[..] {
+        [low, high] => Ok([low, high]),
+        _ => Err(serde::de::Error::invalid_length(
+            values.len(),
+            &"a [low, high] pair of numbers",
+        )),
+    }
 }
 
 impl Default for InitialState {

@@ -106,7 +106,8 @@ impl NativeController {
     /// The adaptive critic's policy from the JSON text of its policy file.
     #[staticmethod]
     fn from_policy_json(text: &str) -> PyResult<NativeController> {
-        let file = ac_train::PolicyFile::from_json(text).map_err(PyValueError::new_err)?;
+        let file = ac_train::PolicyFile::from_json(text)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
         let policy =
             ac_train::Policy::from_file(file).map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(NativeController::adaptive_critic(policy))

@@ -3,22 +3,29 @@
 //!
 //! ```text
 //! ac-train train [--env envs/F8Stall-v0.toml] [--config FILE] [--seed N] --out policy.json [--resume]
-//! ac-train eval --policy policy.json [--alpha0-deg 25.69,...] [--json]
-//! ac-train simulate --policy policy.json --alpha0-deg 35 --csv out.csv
+//! ac-train eval --policy policy.json [--alpha0-deg 25.69,...] [--json] [--allow-incomplete]
+//! ac-train simulate --policy policy.json --alpha0-deg 35 --csv out.csv [--allow-incomplete]
 //! ```
+//!
+//! Exit status: 0 done; 1 a file could not be written (a full disk, permissions);
+//! 2 a flag or an input file is wrong (clap's own usage errors are 2 as well); 3 another
+//! run holds the lock of the same `--out`.
 
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use ac_train::policy::write_atomically;
-use ac_train::{Policy, PolicyFile, TrainConfig, Trainer};
+use ac_train::config::MAX_CONFIG_BYTES;
+use ac_train::run::{Run, RunError};
+use ac_train::store::{self, write_atomically, LockError};
+use ac_train::{ConfigError, Policy, PolicyError, TrainConfig};
 use f8_plant::protocol::simulate;
 use f8_plant::report::{protocol_table, TableOptions, PAPER_ALPHA0_DEG};
-use f8_plant::{classical, Controller, EnvSpec, PlantState};
+use f8_plant::{classical, Controller, EnvSpec, PlantState, SpecError};
 
 #[derive(Parser)]
 #[command(
@@ -43,38 +50,132 @@ enum Command {
         /// Seed of every random draw (0 when omitted).
         #[arg(long)]
         seed: Option<u64>,
-        /// The policy file, rewritten whole after every cycle.
+        /// The policy file, written when training is complete; until then the run
+        /// checkpoints to OUT.ckpt after every cycle and holds the lock OUT.lock.
         #[arg(long)]
         out: PathBuf,
-        /// Continue the interrupted run checkpointed in --out.
+        /// Continue the interrupted run from OUT.ckpt.
         #[arg(long)]
         resume: bool,
     },
     /// The stall-recovery table: the adaptive critic beside linear, 2nd and 3rd order.
     Eval {
+        /// The policy file of `train --out`.
         #[arg(long)]
         policy: PathBuf,
-        /// Initial angles of attack of the table, deg (theta0 = q0 = 0).
+        /// Initial angles of attack of the table, deg (theta0 = q0 = 0), each in
+        /// [0, the spec's divergence bound on alpha).
         #[arg(long, value_delimiter = ',', default_values_t = PAPER_ALPHA0_DEG)]
         alpha0_deg: Vec<f64>,
         /// JSON instead of the human-readable table.
         #[arg(long)]
         json: bool,
+        /// Fly a policy whose training is not complete (a checkpoint) instead of refusing.
+        #[arg(long)]
+        allow_incomplete: bool,
     },
     /// Fly the policy from one initial state and write the time history.
     Simulate {
+        /// The policy file of `train --out`.
         #[arg(long)]
         policy: PathBuf,
+        /// Initial angle of attack, deg; below the spec's divergence bound in magnitude.
         #[arg(long)]
         alpha0_deg: f64,
+        /// Initial pitch angle, deg; below the spec's divergence bound in magnitude.
         #[arg(long, default_value_t = 0.0)]
         theta0_deg: f64,
-        #[arg(long, default_value_t = 0.0)]
+        /// Initial pitch rate, deg/s; below the spec's divergence bound in magnitude.
+        #[arg(long, default_value_t = 0.0, visible_alias = "q0-deg-s")]
         pitch_rate0_deg_s: f64,
         /// Columns t_s, alpha_deg, theta_deg, pitch_rate_deg_s, elevator_deg, altitude_m, cost.
         #[arg(long)]
         csv: PathBuf,
+        /// Fly a policy whose training is not complete (a checkpoint) instead of refusing.
+        #[arg(long)]
+        allow_incomplete: bool,
     },
+}
+
+/// Everything the commands can fail with, and the exit status of each.
+#[derive(Debug, thiserror::Error)]
+enum CliError {
+    #[error(transparent)]
+    Run(#[from] RunError),
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("cannot read env spec {}: {source}", path.display())]
+    ReadSpec {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    Spec {
+        path: PathBuf,
+        #[source]
+        source: SpecError,
+    },
+    #[error("{flag} {value}: {rule}")]
+    Flag {
+        flag: &'static str,
+        value: f64,
+        rule: String,
+    },
+    /// `--resume` with a flag that contradicts the checkpoint.
+    #[error("--resume: {flag} {given} but {} was started with {recorded}", checkpoint.display())]
+    ResumeConflict {
+        flag: &'static str,
+        given: String,
+        checkpoint: PathBuf,
+        recorded: String,
+    },
+    #[error("cannot write {}: {source}", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("cannot write to standard output: {0}")]
+    Stdout(#[source] std::io::Error),
+}
+
+/// Standard output, flushed: a full or closed stdout (`> /dev/full`) is an error of
+/// the command, not a panic in `println!`.
+fn say(text: std::fmt::Arguments) -> Result<(), CliError> {
+    let mut stdout = std::io::stdout().lock();
+    stdout
+        .write_fmt(text)
+        .and_then(|()| stdout.flush())
+        .map_err(CliError::Stdout)
+}
+
+/// Standard error, best effort: there is nowhere left to report its own failure.
+fn warn(text: std::fmt::Arguments) {
+    let _ = std::io::stderr().lock().write_fmt(text);
+}
+
+const EXIT_WRITE: u8 = 1;
+const EXIT_INPUT: u8 = 2;
+const EXIT_LOCKED: u8 = 3;
+
+impl CliError {
+    fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Run(RunError::Lock(LockError::Held { .. })) => EXIT_LOCKED,
+            CliError::Run(
+                RunError::Lock(LockError::Io { .. })
+                | RunError::Policy(PolicyError::Write { .. })
+                | RunError::RemoveCheckpoint { .. },
+            )
+            | CliError::Policy(PolicyError::Write { .. })
+            | CliError::Write { .. }
+            | CliError::Stdout(_) => EXIT_WRITE,
+            _ => EXIT_INPUT,
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -90,20 +191,27 @@ fn main() -> ExitCode {
             policy,
             alpha0_deg,
             json,
-        } => eval(&policy, &alpha0_deg, json),
+            allow_incomplete,
+        } => eval(&policy, &alpha0_deg, json, allow_incomplete),
         Command::Simulate {
             policy,
             alpha0_deg,
             theta0_deg,
             pitch_rate0_deg_s,
             csv,
-        } => simulate_to_csv(&policy, [alpha0_deg, theta0_deg, pitch_rate0_deg_s], &csv),
+            allow_incomplete,
+        } => simulate_to_csv(
+            &policy,
+            [alpha0_deg, theta0_deg, pitch_rate0_deg_s],
+            &csv,
+            allow_incomplete,
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(2)
+            warn(format_args!("error: {e}\n"));
+            ExitCode::from(e.exit_code())
         }
     }
 }
@@ -114,51 +222,64 @@ fn train(
     seed: Option<u64>,
     out: &Path,
     resume: bool,
-) -> Result<(), String> {
-    let spec = env
-        .map(EnvSpec::from_path)
-        .transpose()
-        .map_err(|e| e.to_string())?;
+) -> Result<(), CliError> {
+    let spec = env.map(read_spec).transpose()?;
     let config = config_path.map(TrainConfig::from_path).transpose()?;
+    let mut run = Run::open(out)?;
     let mut trainer = if resume {
-        let file = PolicyFile::load(out).map_err(|e| format!("--resume: {e}"))?;
-        if let Some(spec) = &spec {
-            if *spec != file.spec {
-                return Err(format!(
-                    "--resume: --env {} is not the spec {:?} the checkpoint {} was trained for",
-                    env.unwrap().display(),
-                    file.spec.id,
-                    out.display()
+        let (checkpoint, trainer) = run.resume()?;
+        let conflict = |flag, given: String, recorded: String| CliError::ResumeConflict {
+            flag,
+            given,
+            checkpoint: checkpoint.clone(),
+            recorded,
+        };
+        if let (Some(path), Some(spec)) = (env, &spec) {
+            if *spec != trainer.spec {
+                return Err(conflict(
+                    "--env",
+                    path.display().to_string(),
+                    format!("the spec {:?}", trainer.spec.id),
                 ));
             }
         }
-        if config.is_some_and(|c| c != file.config) {
-            return Err(format!(
-                "--resume: --config {} differs from the configuration in {}",
-                config_path.unwrap().display(),
-                out.display()
+        if let (Some(path), Some(config)) = (config_path, config) {
+            if config != trainer.config {
+                return Err(conflict(
+                    "--config",
+                    path.display().to_string(),
+                    "another configuration".into(),
+                ));
+            }
+        }
+        if let Some(seed) = seed.filter(|&s| s != trainer.seed) {
+            return Err(conflict(
+                "--seed",
+                seed.to_string(),
+                format!("seed {}", trainer.seed),
             ));
         }
-        if let Some(seed) = seed.filter(|&s| s != file.seed) {
-            return Err(format!(
-                "--resume: --seed {seed} but {} was started with seed {}",
-                out.display(),
-                file.seed
-            ));
-        }
-        Trainer::from_file(file).map_err(|e| format!("--resume: {}: {e}", out.display()))?
-    } else {
-        let spec = spec.unwrap_or_default();
-        let trainer = Trainer::new(&spec, &config.unwrap_or_default(), seed.unwrap_or(0))?;
-        trainer.to_file().save(out).map_err(|e| e.0)?;
         trainer
+    } else {
+        if run.files().checkpoint.exists() {
+            warn(format_args!(
+                "warning: {}: discarding the checkpoint of an interrupted run (--resume \
+                 continues one)\n",
+                run.files().checkpoint.display()
+            ));
+        }
+        run.start(
+            &spec.unwrap_or_default(),
+            &config.unwrap_or_default(),
+            seed.unwrap_or(0),
+        )?
     };
-    if trainer.is_complete() {
-        println!(
-            "{}: training already complete ({} cycles)",
+    if run.is_finished(&trainer) {
+        say(format_args!(
+            "{}: training already complete ({} cycles)\n",
             out.display(),
             trainer.training.cycles_done
-        );
+        ))?;
         return Ok(());
     }
 
@@ -169,8 +290,7 @@ fn train(
             .progress_chars("=> "),
     );
     bar.set_position(trainer.training.cycles_done as u64);
-    let mut save_error = None;
-    trainer.train(|t, r| {
+    let result = run.train(&mut trainer, |_, r| {
         bar.set_position(r.cycle as u64);
         let envelope = r.envelope_deg.map_or("-".into(), |e| format!("{e:.2} deg"));
         bar.set_message(format!(
@@ -179,38 +299,68 @@ fn train(
             r.critic_residual,
             100.0 * r.recoverable_fraction
         ));
-        if save_error.is_none() {
-            save_error = t.to_file().save(out).err();
-        }
     });
     bar.finish();
-    if let Some(e) = save_error {
-        return Err(e.0);
-    }
+    result?;
     let last = trainer.training.history.last();
-    println!(
-        "{}: {} cycles, last action residual {:.4} deg, critic residual {:.4}",
+    say(format_args!(
+        "{}: {} cycles, last action residual {:.4} deg, critic residual {:.4}\n",
         out.display(),
         trainer.training.cycles_done,
         last.map_or(0.0, |r| r.action_residual_deg),
         last.map_or(0.0, |r| r.critic_residual)
-    );
+    ))?;
     Ok(())
 }
 
-fn eval(path: &Path, alpha0_deg: &[f64], json: bool) -> Result<(), String> {
-    if let Some(bad) = alpha0_deg
-        .iter()
-        .find(|a| !(a.is_finite() && **a >= 0.0 && **a < 90.0))
-    {
-        return Err(format!("--alpha0-deg {bad}: must be in [0, 90)"));
-    }
-    let policy = Policy::load(path).map_err(|e| e.0)?;
+/// The env spec at `path`, read up to the size of a config (`EnvSpec::from_path` reads
+/// `/dev/zero` until memory runs out).
+fn read_spec(path: &Path) -> Result<EnvSpec, CliError> {
+    let text = store::read_to_string_bounded(path, MAX_CONFIG_BYTES).map_err(|source| {
+        CliError::ReadSpec {
+            path: path.to_path_buf(),
+            source,
+        }
+    })?;
+    EnvSpec::from_toml_str(&text).map_err(|source| CliError::Spec {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The policy at `path`; with `allow_incomplete` an unfinished one too, said aloud.
+fn load_policy(path: &Path, allow_incomplete: bool) -> Result<Policy, PolicyError> {
+    let policy = Policy::load_with(path, allow_incomplete)?;
     if !policy.file().training.complete {
-        eprintln!(
-            "warning: {}: training is not complete (resume it with train --resume)",
+        warn(format_args!(
+            "warning: {}: training is not complete, flying the policy as it stands \
+             (train --resume finishes it)\n",
             path.display()
-        );
+        ));
+    }
+    Ok(policy)
+}
+
+fn eval(
+    path: &Path,
+    alpha0_deg: &[f64],
+    json: bool,
+    allow_incomplete: bool,
+) -> Result<(), CliError> {
+    let policy = load_policy(path, allow_incomplete)?;
+    let bound = policy.spec().divergence.alpha_deg;
+    if let Some(&value) = alpha0_deg
+        .iter()
+        .find(|a| !(a.is_finite() && **a >= 0.0 && **a < bound))
+    {
+        return Err(CliError::Flag {
+            flag: "--alpha0-deg",
+            value,
+            rule: format!(
+                "must be in [0, {bound}) (the divergence bound of the policy's spec {:?})",
+                policy.spec().id
+            ),
+        });
     }
     let spec = policy.spec().clone();
     let mut controllers: Vec<Box<dyn Controller>> = classical();
@@ -224,29 +374,42 @@ fn eval(path: &Path, alpha0_deg: &[f64], json: bool) -> Result<(), String> {
         },
     );
     if json {
-        println!(
-            "{}",
+        say(format_args!(
+            "{}\n",
             serde_json::to_string_pretty(&table).expect("the table serialises")
-        );
+        ))?;
     } else {
-        print!("{}", table.to_text());
+        say(format_args!("{}", table.to_text()))?;
     }
     Ok(())
 }
 
-fn simulate_to_csv(path: &Path, initial_deg: [f64; 3], csv: &Path) -> Result<(), String> {
-    for (name, v) in ["--alpha0-deg", "--theta0-deg", "--pitch-rate0-deg-s"]
-        .iter()
+fn simulate_to_csv(
+    path: &Path,
+    initial_deg: [f64; 3],
+    csv: &Path,
+    allow_incomplete: bool,
+) -> Result<(), CliError> {
+    let policy = load_policy(path, allow_incomplete)?;
+    let spec = policy.spec().clone();
+    let d = spec.divergence;
+    for ((flag, value), bound) in ["--alpha0-deg", "--theta0-deg", "--pitch-rate0-deg-s"]
+        .into_iter()
         .zip(initial_deg)
+        .zip([d.alpha_deg, d.theta_deg, d.pitch_rate_deg_s])
     {
-        if !(v.is_finite() && v.abs() < 90.0) {
-            return Err(format!(
-                "{name} {v}: must be a finite number of magnitude below 90"
-            ));
+        if !(value.is_finite() && value.abs() < bound) {
+            return Err(CliError::Flag {
+                flag,
+                value,
+                rule: format!(
+                    "must be of magnitude below {bound} (the divergence bound of the \
+                     policy's spec {:?})",
+                    spec.id
+                ),
+            });
         }
     }
-    let policy = Policy::load(path).map_err(|e| e.0)?;
-    let spec = policy.spec().clone();
     let [a, t, q] = initial_deg.map(f64::to_radians);
     let initial = PlantState::new(a, t, q, 0.0);
     let (metrics, history) = simulate(&spec, &policy, &initial);
@@ -265,10 +428,12 @@ fn simulate_to_csv(path: &Path, initial_deg: [f64; 3], csv: &Path) -> Result<(),
             s.cost
         );
     }
-    write_atomically(csv, text.as_bytes())
-        .map_err(|e| format!("cannot write {}: {e}", csv.display()))?;
-    println!(
-        "{}: {} samples; recovered {}, J = {:.4}, recovery time {}, peak alpha {:.2} deg, peak elevator {:.2} deg",
+    write_atomically(csv, text.as_bytes()).map_err(|source| CliError::Write {
+        path: csv.to_path_buf(),
+        source,
+    })?;
+    say(format_args!(
+        "{}: {} samples; recovered {}, J = {:.4}, recovery time {}, peak alpha {:.2} deg, peak elevator {:.2} deg\n",
         csv.display(),
         history.len(),
         metrics.recovered,
@@ -276,6 +441,6 @@ fn simulate_to_csv(path: &Path, initial_deg: [f64; 3], csv: &Path) -> Result<(),
         metrics.recovery_time_s.map_or("-".into(), |t| format!("{t:.2} s")),
         metrics.peak_alpha_deg,
         metrics.peak_elevator_deg
-    );
+    ))?;
     Ok(())
 }

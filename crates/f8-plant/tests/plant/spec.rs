@@ -915,3 +915,17 @@ fn action_repeat_defaults_to_one_and_the_horizon_holds_a_decision() {
         assert!(e.contains(message), "{overrides}: {e}");
     }
 }
+
+#[test]
+fn a_range_with_more_or_fewer_than_two_numbers_is_an_error_not_truncated() {
+    let base = EnvSpec::default().to_toml_string();
+    for bad in ["[10.0, 20.0, 30.0]", "[10.0]", "[]"] {
+        let text = base.replacen("alpha_deg = [10.0, 35.0]", &format!("alpha_deg = {bad}"), 1);
+        assert_ne!(text, base, "the spec's text has the range");
+        let err = EnvSpec::from_toml_str(&text).unwrap_err().to_string();
+        assert!(
+            err.contains("alpha_deg") && err.contains("[low, high] pair"),
+            "{err}"
+        );
+    }
+}
