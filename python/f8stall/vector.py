@@ -170,32 +170,22 @@ class F8StallVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if self._rngs[0] is None:
             raise RuntimeError("step() before reset(): call reset() first")
-        obs, rewards, terminated, truncated, *rest = self._core.step(actions)
-        elevator_deg, altitude_m, stepped, hungry, ended = rest
+        obs, rewards, terminated, truncated, info, extra = self._core.step(actions)
+        if extra is None:
+            return obs, rewards, terminated, truncated, info
+        hungry, ended = extra
         if hungry.size:
             self._refill(hungry)
         if ended is None:
-            return (
-                obs,
-                rewards,
-                terminated,
-                truncated,
-                {
-                    "elevator_deg": elevator_deg,
-                    "_elevator_deg": stepped,
-                    "altitude_m": altitude_m,
-                    "_altitude_m": stepped,
-                },
-            )
+            return obs, rewards, terminated, truncated, info
+        elevator_deg, altitude_m, stepped = (
+            info["elevator_deg"],
+            info["altitude_m"],
+            info["_elevator_deg"],
+        )
         ended_mask = ended["mask"]
         metrics = ended["metrics"]
         if self.autoreset_mode != AutoresetMode.SAME_STEP:
-            info: dict[str, Any] = {
-                "elevator_deg": elevator_deg,
-                "_elevator_deg": stepped,
-                "altitude_m": altitude_m,
-                "_altitude_m": stepped,
-            }
             for key, value in metrics.items():
                 info[key] = value
                 info["_" + key] = ended_mask

@@ -2,9 +2,9 @@
 //! core's own ndarray arrays, handed to numpy without a copy; the GIL is released
 //! while a large vector steps.
 
-use f8_plant::env::{Autoreset, Ending, VectorEnv};
+use f8_plant::env::{Autoreset, Ending, StepViews, VectorEnv};
 use f8_plant::PlantState;
-use numpy::{PyArray1, PyArray2, PyReadonlyArray3};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -197,43 +197,65 @@ impl VectorCore {
         crate::metrics::metrics_dict(py, &self.env.metrics(i).map_err(env_error)?)
     }
 
-    /// Step every sub-env. Returns `(obs, rewards, terminated, truncated,
-    /// elevator_deg, altitude_m, stepped, hungry, ended)` where `stepped` masks the
-    /// sub-envs that flew this call (not reset, not waiting), `hungry` lists those
-    /// whose queue of initial states ran empty, and `ended` is None or the dict of
-    /// `endings_dict`.
+    /// Step every sub-env. Returns `(obs, rewards, terminated, truncated, info,
+    /// extra)`: `info` the step's batched info (`elevator_deg`, `altitude_m` and their
+    /// masks), `extra` None, or `(hungry, ended)` when some queue of initial states ran
+    /// empty (`hungry`, the sub-envs, an int64 array) or some episode ended (`ended`,
+    /// None or the dict of `endings_dict`).
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         actions: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyTuple>> {
         action::batch(actions, &mut self.actions)?;
-        let n = self.env.num_envs();
+        let (n, d) = (self.env.num_envs(), self.env.rules().obs_dim);
+        // numpy's own arrays, zeroed, written in place by the core.
+        let obs = PyArray2::<f32>::zeros(py, [n, d], false);
+        let rewards = PyArray1::<f64>::zeros(py, n, false);
+        let terminated = PyArray1::<bool>::zeros(py, n, false);
+        let truncated = PyArray1::<bool>::zeros(py, n, false);
+        let elevator_deg = PyArray1::<f64>::zeros(py, n, false);
+        let altitude_m = PyArray1::<f64>::zeros(py, n, false);
+        let stepped = PyArray1::<bool>::zeros(py, n, false);
+        // SAFETY: the arrays were made just above and nothing else holds them yet, so
+        // these are the only views of their memory while the core writes.
+        let views = unsafe {
+            StepViews {
+                observations: obs.as_array_mut(),
+                rewards: rewards.as_array_mut(),
+                terminated: terminated.as_array_mut(),
+                truncated: truncated.as_array_mut(),
+                elevator_deg: elevator_deg.as_array_mut(),
+                altitude_m: altitude_m.as_array_mut(),
+                stepped: stepped.as_array_mut(),
+            }
+        };
         let result = if n >= DETACH_FROM {
             let (env, actions) = (&mut self.env, &self.actions);
-            py.detach(move || env.step(actions))
+            py.detach(move || env.step_into(actions, views))
         } else {
-            self.env.step(&self.actions)
+            self.env.step_into(&self.actions, views)
         };
-        let b = result.map_err(env_error)?;
-        let ended: Bound<'py, PyAny> = if b.endings.is_empty() {
+        let ends = result.map_err(env_error)?;
+        let info = PyDict::new(py);
+        info.set_item(pyo3::intern!(py, "elevator_deg"), &elevator_deg)?;
+        info.set_item(pyo3::intern!(py, "_elevator_deg"), &stepped)?;
+        info.set_item(pyo3::intern!(py, "altitude_m"), &altitude_m)?;
+        info.set_item(pyo3::intern!(py, "_altitude_m"), &stepped)?;
+        let extra: Bound<'py, PyAny> = if ends.endings.is_empty() && ends.hungry.is_empty() {
             py.None().into_bound(py)
         } else {
-            endings_dict(py, n, self.env.rules().obs_dim, &b.endings)?.into_any()
+            let ended: Bound<'py, PyAny> = if ends.endings.is_empty() {
+                py.None().into_bound(py)
+            } else {
+                endings_dict(py, n, d, &ends.endings)?.into_any()
+            };
+            let hungry: Vec<i64> = ends.hungry.iter().map(|&i| i as i64).collect();
+            (PyArray1::from_vec(py, hungry), ended)
+                .into_pyobject(py)?
+                .into_any()
         };
-        let hungry: Vec<i64> = b.hungry.iter().map(|&i| i as i64).collect();
-        (
-            PyArray2::from_owned_array(py, b.observations),
-            PyArray1::from_owned_array(py, b.rewards),
-            PyArray1::from_owned_array(py, b.terminated),
-            PyArray1::from_owned_array(py, b.truncated),
-            PyArray1::from_owned_array(py, b.elevator_deg),
-            PyArray1::from_owned_array(py, b.altitude_m),
-            PyArray1::from_owned_array(py, b.stepped),
-            PyArray1::from_vec(py, hungry),
-            ended,
-        )
-            .into_pyobject(py)
+        (obs, rewards, terminated, truncated, info, extra).into_pyobject(py)
     }
 
     #[getter]

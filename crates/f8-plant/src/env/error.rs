@@ -33,6 +33,8 @@ pub enum EnvError {
     NoSuchEnv { index: usize, num_envs: usize },
     #[error("sub-env {index} has no initial state queued: reset() the vector env first")]
     NoInitialState { index: usize },
+    #[error("output arrays must be C-contiguous, ({num_envs}, {obs_dim}) for the observations and ({num_envs},) for the rest")]
+    OutputShape { num_envs: usize, obs_dim: usize },
     #[error("{0}")]
     State(#[from] StateError),
 }

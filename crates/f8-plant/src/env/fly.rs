@@ -127,7 +127,7 @@ fn fly_block<P: BatchPolicy>(
         policy
             .commands(&input, &mut commands)
             .map_err(FlyError::Policy)?;
-        let step = env.step_commands_inner(&commands, true)?;
+        let step = env.step_commands_frozen(&commands)?;
         for e in &step.endings {
             outcome[e.index] = Some(Flight {
                 metrics: e.metrics,

@@ -24,4 +24,4 @@ pub use fly::{fly_batch, BatchPolicy, ControllerPolicy, Flight, FlyError, Policy
 pub use rules::{Autoreset, Rules};
 pub use single::{Env, Transition};
 pub use state::initial_state;
-pub use vector::{Ending, StepBatch, VectorEnv};
+pub use vector::{Ending, StepBatch, StepEnds, StepViews, VectorEnv};

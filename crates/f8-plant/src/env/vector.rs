@@ -11,7 +11,7 @@
 
 use std::collections::VecDeque;
 
-use ndarray::{Array1, Array2};
+use ndarray::{Array1, Array2, ArrayViewMut1, ArrayViewMut2};
 
 use crate::batch::{Batch, BatchOutputs};
 use crate::env::error::{EnvError, MAX_ENVS};
@@ -61,6 +61,45 @@ pub struct StepBatch {
     pub endings: Vec<Ending>,
     /// Sub-envs whose queue of initial states this step emptied.
     pub hungry: Vec<usize>,
+}
+
+/// The step's outputs, written into arrays the caller provides (C-contiguous, one
+/// row per sub-env): `VectorEnv::step_into`. The Python binding passes numpy's own.
+#[derive(Debug)]
+pub struct StepViews<'a> {
+    pub observations: ArrayViewMut2<'a, f32>,
+    pub rewards: ArrayViewMut1<'a, f64>,
+    pub terminated: ArrayViewMut1<'a, bool>,
+    pub truncated: ArrayViewMut1<'a, bool>,
+    pub elevator_deg: ArrayViewMut1<'a, f64>,
+    pub altitude_m: ArrayViewMut1<'a, f64>,
+    pub stepped: ArrayViewMut1<'a, bool>,
+}
+
+/// What a step ended, beside the arrays of `StepViews`.
+#[derive(Debug, Clone, Default)]
+pub struct StepEnds {
+    /// In sub-env order.
+    pub endings: Vec<Ending>,
+    /// Sub-envs whose queue of initial states this step emptied.
+    pub hungry: Vec<usize>,
+}
+
+/// What a chunk steps with: actions (a fraction of the limit, converted by the chunk's
+/// own thread) or commands (rad).
+#[derive(Clone, Copy)]
+enum Input<'a> {
+    Actions(&'a [f64]),
+    Commands(&'a [f64]),
+}
+
+impl<'a> Input<'a> {
+    fn range(self, from: usize, to: usize) -> Input<'a> {
+        match self {
+            Input::Actions(a) => Input::Actions(&a[from..to]),
+            Input::Commands(c) => Input::Commands(&c[from..to]),
+        }
+    }
 }
 
 /// A contiguous run of sub-envs, stepped by one thread.
@@ -211,36 +250,42 @@ impl Chunk {
         let m = self.len();
         let b = &self.batch;
         let t = self.tallies.slices(m);
-        let pass = if all {
-            tally_pass::<true>
+        // Two direct calls, not a function pointer: each is inlined into this
+        // AVX2-compiled body.
+        macro_rules! pass {
+            ($all:literal) => {
+                tally_pass::<$all>(
+                    rules,
+                    first,
+                    &b.alpha[..m],
+                    &b.theta[..m],
+                    &b.pitch_rate[..m],
+                    &b.elevator[..m],
+                    &self.quad.cost[..m],
+                    &self.quad.altitude_change_m[..m],
+                    &self.commands[..m],
+                    &self.start_alpha[..m],
+                    &mut self.flying[..m],
+                    &mut self.departed[..m],
+                    &mut reward[..m],
+                    t.steps,
+                    t.cost,
+                    t.altitude_m,
+                    t.min_altitude_m,
+                    t.peak_alpha_rad,
+                    t.steps_above_stall,
+                    t.steps_at_limit,
+                    t.peak_elevator_rad,
+                    t.outside_until,
+                    t.diverged,
+                )
+            };
+        }
+        if all {
+            pass!(true)
         } else {
-            tally_pass::<false>
-        };
-        pass(
-            rules,
-            first,
-            &b.alpha[..m],
-            &b.theta[..m],
-            &b.pitch_rate[..m],
-            &b.elevator[..m],
-            &self.quad.cost[..m],
-            &self.quad.altitude_change_m[..m],
-            &self.commands[..m],
-            &self.start_alpha[..m],
-            &mut self.flying[..m],
-            &mut self.departed[..m],
-            &mut reward[..m],
-            t.steps,
-            t.cost,
-            t.altitude_m,
-            t.min_altitude_m,
-            t.peak_alpha_rad,
-            t.steps_above_stall,
-            t.steps_at_limit,
-            t.peak_elevator_rad,
-            t.outside_until,
-            t.diverged,
-        );
+            pass!(false)
+        }
     }
 
     avx2_dispatched! {
@@ -347,7 +392,7 @@ impl Chunk {
     fn run(
         &mut self,
         rules: &Rules,
-        commands: &[f64],
+        input: Input<'_>,
         max_decisions: usize,
         autoreset: Autoreset,
         offset: usize,
@@ -355,7 +400,14 @@ impl Chunk {
     ) -> ChunkEnds {
         let m = self.len();
         let d = rules.obs_dim;
-        self.commands.copy_from_slice(commands);
+        match input {
+            Input::Commands(c) => self.commands.copy_from_slice(c),
+            Input::Actions(a) => {
+                for (c, &a) in self.commands.iter_mut().zip(a) {
+                    *c = rules.command(a);
+                }
+            }
+        }
         // Who flies: the kernel steps every plant, so those that do not (resetting,
         // waiting, or stopped within the step) get their state back afterwards.
         let mut held: Vec<(usize, PlantState)> = Vec::new();
@@ -690,24 +742,35 @@ impl VectorEnv {
     /// One step of every sub-env, the actions a fraction of the elevator limit each
     /// (clipped to [-1, 1]).
     pub fn step(&mut self, actions: &[f64]) -> Result<StepBatch, EnvError> {
-        self.check_count(actions.len())?;
-        if let Some((index, &value)) = actions.iter().enumerate().find(|(_, a)| !a.is_finite()) {
-            return Err(EnvError::NonFiniteSubEnvAction { index, value });
-        }
-        let mut commands = std::mem::take(&mut self.commands);
-        for (c, &a) in commands.iter_mut().zip(actions) {
-            *c = self.rules.command(a);
-        }
-        let result = self.step_commands_inner(&commands, false);
-        self.commands = commands;
-        result
+        self.check_actions(actions)?;
+        self.step_owned(Input::Actions(actions), false)
+    }
+
+    /// `step`, its outputs written into `out`.
+    pub fn step_into(&mut self, actions: &[f64], out: StepViews<'_>) -> Result<StepEnds, EnvError> {
+        self.check_actions(actions)?;
+        self.step_inner(Input::Actions(actions), false, out)
     }
 
     /// One step with the elevator commanded to `commands_rad` (saturated by the
     /// plant), as `step`.
     pub fn step_commands(&mut self, commands_rad: &[f64]) -> Result<StepBatch, EnvError> {
         self.check_count(commands_rad.len())?;
-        self.step_commands_inner(commands_rad, false)
+        self.step_owned(Input::Commands(commands_rad), false)
+    }
+
+    fn check_actions(&self, actions: &[f64]) -> Result<(), EnvError> {
+        self.check_count(actions.len())?;
+        // All of them first, branch-free; the one at fault only when there is one.
+        if !actions.iter().fold(true, |ok, a| ok & a.is_finite()) {
+            let (index, &value) = actions
+                .iter()
+                .enumerate()
+                .find(|(_, a)| !a.is_finite())
+                .expect("one is not finite");
+            return Err(EnvError::NonFiniteSubEnvAction { index, value });
+        }
+        Ok(())
     }
 
     fn check_count(&self, got: usize) -> Result<(), EnvError> {
@@ -720,13 +783,116 @@ impl VectorEnv {
         Ok(())
     }
 
-    /// `frozen`: sub-envs whose episode ended wait without error, whatever the
-    /// autoreset mode (the batched protocol flights).
-    pub(crate) fn step_commands_inner(
+    /// The batched protocol flights: commands in rad, and sub-envs whose episode ended
+    /// wait without error, whatever the autoreset mode.
+    pub(crate) fn step_commands_frozen(
         &mut self,
         commands_rad: &[f64],
-        frozen: bool,
     ) -> Result<StepBatch, EnvError> {
+        self.check_count(commands_rad.len())?;
+        self.step_owned(Input::Commands(commands_rad), true)
+    }
+
+    fn step_owned(&mut self, input: Input<'_>, frozen: bool) -> Result<StepBatch, EnvError> {
+        let (n, d) = (self.n, self.rules.obs_dim);
+        let mut observations = Array2::zeros((n, d));
+        let mut rewards = Array1::zeros(n);
+        let mut terminated = Array1::from_elem(n, false);
+        let mut truncated = Array1::from_elem(n, false);
+        let mut elevator_deg = Array1::zeros(n);
+        let mut altitude_m = Array1::zeros(n);
+        let mut stepped = Array1::from_elem(n, false);
+        let views = StepViews {
+            observations: observations.view_mut(),
+            rewards: rewards.view_mut(),
+            terminated: terminated.view_mut(),
+            truncated: truncated.view_mut(),
+            elevator_deg: elevator_deg.view_mut(),
+            altitude_m: altitude_m.view_mut(),
+            stepped: stepped.view_mut(),
+        };
+        let ends = self.step_inner(input, frozen, views)?;
+        Ok(StepBatch {
+            observations,
+            rewards,
+            terminated,
+            truncated,
+            elevator_deg,
+            altitude_m,
+            stepped,
+            endings: ends.endings,
+            hungry: ends.hungry,
+        })
+    }
+
+    /// `frozen`: sub-envs whose episode ended wait without error, whatever the
+    /// autoreset mode (the batched protocol flights).
+    fn step_inner(
+        &mut self,
+        input: Input<'_>,
+        frozen: bool,
+        views: StepViews<'_>,
+    ) -> Result<StepEnds, EnvError> {
+        let (n, d) = (self.n, self.rules.obs_dim);
+        let shapes_ok = views.observations.dim() == (n, d)
+            && [
+                views.rewards.len(),
+                views.terminated.len(),
+                views.truncated.len(),
+                views.elevator_deg.len(),
+                views.altitude_m.len(),
+                views.stepped.len(),
+            ]
+            .iter()
+            .all(|&len| len == n);
+        if !shapes_ok {
+            return Err(EnvError::OutputShape {
+                num_envs: n,
+                obs_dim: d,
+            });
+        }
+        let StepViews {
+            mut observations,
+            mut rewards,
+            mut terminated,
+            mut truncated,
+            mut elevator_deg,
+            mut altitude_m,
+            mut stepped,
+        } = views;
+        let slices = (
+            observations.as_slice_mut(),
+            rewards.as_slice_mut(),
+            terminated.as_slice_mut(),
+            truncated.as_slice_mut(),
+            elevator_deg.as_slice_mut(),
+            altitude_m.as_slice_mut(),
+            stepped.as_slice_mut(),
+        );
+        let (
+            Some(obs),
+            Some(reward),
+            Some(terminated),
+            Some(truncated),
+            Some(elevator_deg),
+            Some(altitude_m),
+            Some(stepped),
+        ) = slices
+        else {
+            return Err(EnvError::OutputShape {
+                num_envs: n,
+                obs_dim: d,
+            });
+        };
+        let out = Out {
+            obs,
+            reward,
+            terminated,
+            truncated,
+            elevator_deg,
+            altitude_m,
+            stepped,
+        };
         for (k, chunk) in self.chunks.iter().enumerate() {
             if let Some(j) = chunk.fresh.iter().position(|&f| f) {
                 return Err(EnvError::NoInitialState {
@@ -753,27 +919,6 @@ impl VectorEnv {
         } else {
             self.autoreset
         };
-        let (n, d) = (self.n, self.rules.obs_dim);
-        let mut batch = StepBatch {
-            observations: Array2::zeros((n, d)),
-            rewards: Array1::zeros(n),
-            terminated: Array1::from_elem(n, false),
-            truncated: Array1::from_elem(n, false),
-            elevator_deg: Array1::zeros(n),
-            altitude_m: Array1::zeros(n),
-            stepped: Array1::from_elem(n, false),
-            endings: Vec::new(),
-            hungry: Vec::new(),
-        };
-        let out = Out {
-            obs: batch.observations.as_slice_mut().expect("contiguous"),
-            reward: batch.rewards.as_slice_mut().expect("contiguous"),
-            terminated: batch.terminated.as_slice_mut().expect("contiguous"),
-            truncated: batch.truncated.as_slice_mut().expect("contiguous"),
-            elevator_deg: batch.elevator_deg.as_slice_mut().expect("contiguous"),
-            altitude_m: batch.altitude_m.as_slice_mut().expect("contiguous"),
-            stepped: batch.stepped.as_slice_mut().expect("contiguous"),
-        };
         let rules = &self.rules;
         let max_decisions = self.max_decisions.unwrap_or(usize::MAX);
         let chunk_len = self.chunk_len;
@@ -784,16 +929,16 @@ impl VectorEnv {
             let (part, tail) = rest.split_at(m, d);
             rest = tail;
             let offset = k * chunk_len;
-            jobs.push((chunk, &commands_rad[offset..offset + m], offset, part));
+            jobs.push((chunk, input.range(offset, offset + m), offset, part));
         }
-        let run = |(chunk, c, offset, part): (&mut Chunk, &[f64], usize, Out<'_>)| {
-            chunk.run(rules, c, max_decisions, autoreset, offset, part)
+        let run = |(chunk, input, offset, part): (&mut Chunk, Input<'_>, usize, Out<'_>)| {
+            chunk.run(rules, input, max_decisions, autoreset, offset, part)
         };
-        let results = pool::run_all(jobs, run);
-        for r in results {
-            batch.endings.extend(r.endings);
-            batch.hungry.extend(r.hungry);
+        let mut ends = StepEnds::default();
+        for r in pool::run_all(jobs, run) {
+            ends.endings.extend(r.endings);
+            ends.hungry.extend(r.hungry);
         }
-        Ok(batch)
+        Ok(ends)
     }
 }
