@@ -128,11 +128,8 @@ class VectorCore:
         npt.NDArray[np.float64],
         npt.NDArray[np.bool_],
         npt.NDArray[np.bool_],
-        npt.NDArray[np.float64],
-        npt.NDArray[np.float64],
-        npt.NDArray[np.bool_],
-        npt.NDArray[np.int64],
-        dict[str, Any] | None,
+        dict[str, npt.NDArray[Any]],
+        tuple[npt.NDArray[np.int64], dict[str, Any] | None] | None,
     ]: ...
     @property
     def num_envs(self) -> int: ...

@@ -26,10 +26,9 @@ pub fn threads() -> usize {
     std::thread::available_parallelism().map_or(1, |t| t.get())
 }
 
-/// One batch of jobs: `run(k)` runs job k, `len` of them.
+/// One batch of jobs: `run(k)` runs job k (the count is in `Shared::unclaimed`).
 struct Batch<'a> {
     run: &'a (dyn Fn(usize) + Sync),
-    len: usize,
 }
 
 struct Shared {
@@ -40,8 +39,11 @@ struct Shared {
     epoch: AtomicU64,
     /// The last batch the stepping thread stopped handing out.
     closed: AtomicU64,
-    /// The next job to claim.
-    next: AtomicUsize,
+    /// The jobs not yet claimed, `front << 32 | back` (`front..back`): the stepping
+    /// thread claims from the front, the helpers from the back, so that each thread
+    /// steps the same chunks from one step to the next and finds their data in its own
+    /// cache.
+    unclaimed: AtomicU64,
     /// Helpers inside a batch: the stepping thread returns only when none are.
     active: AtomicUsize,
     helpers: OnceLock<Vec<Thread>>,
@@ -50,13 +52,32 @@ struct Shared {
 static POOL: AtomicPtr<Shared> = AtomicPtr::new(std::ptr::null_mut());
 static POOL_PID: AtomicU32 = AtomicU32::new(0);
 
-/// Claims and runs jobs of `batch` until none are left.
-fn work(shared: &Shared, batch: &Batch<'_>) {
+/// The next job to run, taken from the front or the back of the unclaimed ones.
+fn claim(shared: &Shared, from_back: bool) -> Option<usize> {
+    let mut word = shared.unclaimed.load(Ordering::Acquire);
     loop {
-        let k = shared.next.fetch_add(1, Ordering::AcqRel);
-        if k >= batch.len {
-            return;
+        let (front, back) = (word >> 32, word & 0xffff_ffff);
+        if front >= back {
+            return None;
         }
+        let (next, k) = if from_back {
+            (front << 32 | (back - 1), back - 1)
+        } else {
+            ((front + 1) << 32 | back, front)
+        };
+        match shared
+            .unclaimed
+            .compare_exchange_weak(word, next, Ordering::AcqRel, Ordering::Acquire)
+        {
+            Ok(_) => return Some(k as usize),
+            Err(now) => word = now,
+        }
+    }
+}
+
+/// Claims and runs jobs of `batch` until none are left.
+fn work(shared: &Shared, batch: &Batch<'_>, from_back: bool) {
+    while let Some(k) = claim(shared, from_back) {
         // A panic in a job leaves its result empty, which `run_all` reports; the
         // helper itself must live on, or the stepping thread would wait for it.
         let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| (batch.run)(k)));
@@ -86,7 +107,7 @@ fn helper_loop(shared: &'static Shared) {
             let ptr = shared.batch.load(Ordering::Acquire);
             // SAFETY: the batch is not closed and this helper is counted active, so
             // the stepping thread is still inside `run_all`, which owns the batch.
-            work(shared, unsafe { &*ptr });
+            work(shared, unsafe { &*ptr }, true);
         }
         shared.active.fetch_sub(1, Ordering::SeqCst);
     }
@@ -113,7 +134,7 @@ fn pool() -> Option<&'static Shared> {
         batch: AtomicPtr::new(std::ptr::null_mut()),
         epoch: AtomicU64::new(0),
         closed: AtomicU64::new(0),
-        next: AtomicUsize::new(0),
+        unclaimed: AtomicU64::new(0),
         active: AtomicUsize::new(0),
         helpers: OnceLock::new(),
     }));
@@ -169,8 +190,8 @@ where
             slot.1 = Some(f(job));
         }
     };
-    let batch = Batch { run: &run, len: n };
-    shared.next.store(0, Ordering::Release);
+    let batch = Batch { run: &run };
+    shared.unclaimed.store(n as u64, Ordering::Release);
     shared.batch.store(
         &batch as *const Batch<'_> as *mut Batch<'static>,
         Ordering::Release,
@@ -179,7 +200,7 @@ where
     for h in shared.helpers.get().into_iter().flatten() {
         h.unpark();
     }
-    work(shared, &batch);
+    work(shared, &batch, false);
     shared.closed.store(epoch, Ordering::SeqCst);
     while shared.active.load(Ordering::SeqCst) != 0 {
         std::hint::spin_loop();
