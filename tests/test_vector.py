@@ -285,3 +285,29 @@ def test_a_forked_child_steps_a_large_vector_env(tmp_path):
         [sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=True
     )
     assert out.stdout.split() == ["child", "True", "0"], out.stderr
+
+
+def test_large_vector_envs_stepped_from_two_threads_at_once_match_stepping_alone():
+    """The helper threads serve one step at a time; a second thread's large step meanwhile
+    runs its chunks itself, with the same results."""
+    import threading
+
+    def run(seed, out):
+        vec = F8StallVectorEnv(num_envs=4096, max_episode_steps=7)
+        vec.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        for _ in range(20):
+            obs, rewards, *_ = vec.step(rng.uniform(-1, 1, (4096, 1)).astype(np.float32))
+        out[seed] = (obs, rewards)
+
+    alone, together = {}, {}
+    for seed in (1, 2):
+        run(seed, alone)
+    threads = [threading.Thread(target=run, args=(seed, together)) for seed in (1, 2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for seed in (1, 2):
+        np.testing.assert_array_equal(together[seed][0], alone[seed][0])
+        np.testing.assert_array_equal(together[seed][1], alone[seed][1])
