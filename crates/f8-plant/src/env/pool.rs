@@ -65,10 +65,12 @@ fn claim(shared: &Shared, from_back: bool) -> Option<usize> {
         } else {
             ((front + 1) << 32 | back, front)
         };
-        match shared
-            .unclaimed
-            .compare_exchange_weak(word, next, Ordering::AcqRel, Ordering::Acquire)
-        {
+        match shared.unclaimed.compare_exchange_weak(
+            word,
+            next,
+            Ordering::AcqRel,
+            Ordering::Acquire,
+        ) {
             Ok(_) => return Some(k as usize),
             Err(now) => word = now,
         }
