@@ -167,6 +167,24 @@ pub struct Tallies {
     pub diverged: Vec<f64>,
 }
 
+/// Sub-env `i`'s tally out of arrays of tallies (`Tallies` or its slices).
+macro_rules! tally_at {
+    ($t:expr, $i:expr) => {
+        Tally {
+            steps: $t.steps[$i],
+            cost: $t.cost[$i],
+            altitude_m: $t.altitude_m[$i],
+            min_altitude_m: $t.min_altitude_m[$i],
+            peak_alpha_rad: $t.peak_alpha_rad[$i],
+            steps_above_stall: $t.steps_above_stall[$i],
+            steps_at_limit: $t.steps_at_limit[$i],
+            peak_elevator_rad: $t.peak_elevator_rad[$i],
+            outside_until: $t.outside_until[$i],
+            diverged: $t.diverged[$i],
+        }
+    };
+}
+
 impl Tallies {
     pub fn new(n: usize, fill: &Tally) -> Tallies {
         Tallies {
@@ -203,18 +221,7 @@ impl Tallies {
 
     #[inline(always)]
     pub fn get(&self, i: usize) -> Tally {
-        Tally {
-            steps: self.steps[i],
-            cost: self.cost[i],
-            altitude_m: self.altitude_m[i],
-            min_altitude_m: self.min_altitude_m[i],
-            peak_alpha_rad: self.peak_alpha_rad[i],
-            steps_above_stall: self.steps_above_stall[i],
-            steps_at_limit: self.steps_at_limit[i],
-            peak_elevator_rad: self.peak_elevator_rad[i],
-            outside_until: self.outside_until[i],
-            diverged: self.diverged[i],
-        }
+        tally_at!(self, i)
     }
 
     #[inline(always)]
@@ -240,18 +247,7 @@ pub struct TallySlices<'a> {
 impl TallySlices<'_> {
     #[inline(always)]
     pub fn get(&self, i: usize) -> Tally {
-        Tally {
-            steps: self.steps[i],
-            cost: self.cost[i],
-            altitude_m: self.altitude_m[i],
-            min_altitude_m: self.min_altitude_m[i],
-            peak_alpha_rad: self.peak_alpha_rad[i],
-            steps_above_stall: self.steps_above_stall[i],
-            steps_at_limit: self.steps_at_limit[i],
-            peak_elevator_rad: self.peak_elevator_rad[i],
-            outside_until: self.outside_until[i],
-            diverged: self.diverged[i],
-        }
+        tally_at!(self, i)
     }
 
     #[inline(always)]
