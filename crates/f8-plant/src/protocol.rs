@@ -51,6 +51,15 @@ impl Recorder {
         Recorder::with_rules(TallyRules::new(spec), initial)
     }
 
+    /// A recorder that goes on from `tally` at `last` (an env's snapshot).
+    pub(crate) fn from_parts(rules: TallyRules, tally: Tally, last: PlantState) -> Recorder {
+        Recorder { rules, tally, last }
+    }
+
+    pub(crate) fn tally(&self) -> &Tally {
+        &self.tally
+    }
+
     pub(crate) fn with_rules(rules: TallyRules, initial: &PlantState) -> Recorder {
         Recorder {
             tally: rules.start(&flat(initial)),

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::error::EnvError;
 use crate::env::rules::{flat, Rules};
+use crate::env::tally::Tally;
 use crate::plant::PlantState;
 use crate::protocol::{Metrics, Recorder};
 use crate::spec::EnvSpec;
@@ -34,8 +35,15 @@ pub struct Transition {
 #[serde(try_from = "Snapshot", into = "Snapshot")]
 pub struct Env {
     rules: Rules,
-    state: PlantState,
     recorder: Recorder,
+    episode: Episode,
+}
+
+/// Where the episode is, besides the recorder's sums.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Episode {
+    state: PlantState,
     decisions: usize,
     max_decisions: Option<usize>,
     phase: Phase,
@@ -43,18 +51,13 @@ pub struct Env {
     episode_return: f64,
 }
 
-/// What an `Env` is, as data: the rules follow from the spec.
+/// What an `Env` is, as data: the rules (the recorder's too) follow from the spec.
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Snapshot {
     spec: EnvSpec,
-    state: PlantState,
-    recorder: Recorder,
-    decisions: usize,
-    max_decisions: Option<usize>,
-    phase: Phase,
-    elevator_rad: f64,
-    episode_return: f64,
+    tally: Tally,
+    episode: Episode,
 }
 
 impl TryFrom<Snapshot> for Env {
@@ -64,23 +67,21 @@ impl TryFrom<Snapshot> for Env {
     fn try_from(s: Snapshot) -> Result<Env, String> {
         s.spec.validate().map_err(|e| e.to_string())?;
         let rules = Rules::new(&s.spec);
-        if s.recorder.steps() > rules.horizon_intervals || s.max_decisions == Some(0) {
+        let flown = s.tally.steps;
+        let counts_ok = flown >= 0.0 && flown.fract() == 0.0;
+        if !counts_ok
+            || flown > rules.horizon_intervals as f64
+            || s.episode.max_decisions == Some(0)
+        {
             return Err(format!(
-                "{} intervals flown, max_steps {:?}: not an episode of {}",
-                s.recorder.steps(),
-                s.max_decisions,
-                s.spec.id
+                "{flown} intervals flown, max_steps {:?}: not an episode of {}",
+                s.episode.max_decisions, s.spec.id
             ));
         }
         Ok(Env {
+            recorder: Recorder::from_parts(rules.tally, s.tally, s.episode.state),
             rules,
-            state: s.state,
-            recorder: s.recorder,
-            decisions: s.decisions,
-            max_decisions: s.max_decisions,
-            phase: s.phase,
-            elevator_rad: s.elevator_rad,
-            episode_return: s.episode_return,
+            episode: s.episode,
         })
     }
 }
@@ -88,14 +89,9 @@ impl TryFrom<Snapshot> for Env {
 impl From<Env> for Snapshot {
     fn from(e: Env) -> Snapshot {
         Snapshot {
+            tally: *e.recorder.tally(),
             spec: e.rules.spec,
-            state: e.state,
-            recorder: e.recorder,
-            decisions: e.decisions,
-            max_decisions: e.max_decisions,
-            phase: e.phase,
-            elevator_rad: e.elevator_rad,
-            episode_return: e.episode_return,
+            episode: e.episode,
         }
     }
 }
@@ -107,12 +103,14 @@ impl Env {
         Env {
             recorder: Recorder::with_rules(rules.tally, &state),
             rules,
-            state,
-            decisions: 0,
-            max_decisions: None,
-            phase: Phase::Unstarted,
-            elevator_rad: 0.0,
-            episode_return: 0.0,
+            episode: Episode {
+                state,
+                decisions: 0,
+                max_decisions: None,
+                phase: Phase::Unstarted,
+                elevator_rad: 0.0,
+                episode_return: 0.0,
+            },
         }
     }
 
@@ -130,22 +128,22 @@ impl Env {
         if max_steps == Some(0) {
             return Err(EnvError::ZeroEpisodeSteps(0));
         }
-        self.max_decisions = max_steps;
+        self.episode.max_decisions = max_steps;
         Ok(())
     }
 
     pub fn max_steps(&self) -> Option<usize> {
-        self.max_decisions
+        self.episode.max_decisions
     }
 
     /// Start an episode at `state` (checked by `env::initial_state`).
     pub fn reset(&mut self, state: PlantState) {
-        self.state = state;
+        self.episode.state = state;
         self.recorder = Recorder::with_rules(self.rules.tally, &state);
-        self.decisions = 0;
-        self.phase = Phase::Running;
-        self.elevator_rad = state[3];
-        self.episode_return = 0.0;
+        self.episode.decisions = 0;
+        self.episode.phase = Phase::Running;
+        self.episode.elevator_rad = state[3];
+        self.episode.episode_return = 0.0;
     }
 
     /// One step with `action`, the elevator command as a fraction of its limit
@@ -160,7 +158,7 @@ impl Env {
     /// One step with the elevator commanded to `command_rad` (saturated by the
     /// plant), held over `action_repeat` intervals or up to the horizon.
     pub fn step_command(&mut self, command_rad: f64) -> Result<Transition, EnvError> {
-        match self.phase {
+        match self.episode.phase {
             Phase::Unstarted => return Err(EnvError::NotReset),
             Phase::Ended => return Err(EnvError::EpisodeEnded),
             Phase::Running => {}
@@ -171,56 +169,63 @@ impl Env {
             .min(r.horizon_intervals - self.recorder.steps());
         let (mut reward, mut diverged) = (0.0, false);
         for k in 0..repeat {
-            let out = r.plant.step(&self.state, command_rad);
+            let out = r.plant.step(&self.episode.state, command_rad);
             let end = flat(&out.state);
-            self.elevator_rad = r.applied(command_rad, end[3]);
+            self.episode.elevator_rad = r.applied(command_rad, end[3]);
             diverged = r.diverged(&end);
-            self.recorder
-                .record(self.state[0], self.elevator_rad, &out, diverged);
+            self.recorder.record(
+                self.episode.state[0],
+                self.episode.elevator_rad,
+                &out,
+                diverged,
+            );
             let pay = r.reward(out.cost, diverged);
             reward = if k == 0 { pay } else { reward + pay };
-            self.state = out.state;
+            self.episode.state = out.state;
             if diverged {
                 break;
             }
         }
-        self.decisions += 1;
-        self.episode_return += reward;
+        self.episode.decisions += 1;
+        self.episode.episode_return += reward;
         let truncated = !diverged
             && (self.recorder.steps() >= r.horizon_intervals
-                || self.max_decisions.is_some_and(|m| self.decisions >= m));
+                || self
+                    .episode
+                    .max_decisions
+                    .is_some_and(|m| self.episode.decisions >= m));
         if diverged || truncated {
-            self.phase = Phase::Ended;
+            self.episode.phase = Phase::Ended;
         }
         Ok(Transition {
             reward,
             terminated: diverged,
             truncated,
-            elevator_rad: self.elevator_rad,
+            elevator_rad: self.episode.elevator_rad,
         })
     }
 
     /// The plant state `[alpha, theta, q, elevator]` (with the ideal actuator the last
     /// is the last applied command).
     pub fn state(&self) -> &PlantState {
-        &self.state
+        &self.episode.state
     }
 
     pub fn observe(&self, obs: &mut [f32]) {
-        self.rules.observe(&flat(&self.state), obs);
+        self.rules.observe(&flat(&self.episode.state), obs);
     }
 
     pub fn started(&self) -> bool {
-        self.phase != Phase::Unstarted
+        self.episode.phase != Phase::Unstarted
     }
 
     pub fn ended(&self) -> bool {
-        self.phase == Phase::Ended
+        self.episode.phase == Phase::Ended
     }
 
     /// The protocol metrics of the episode so far.
     pub fn metrics(&self) -> Result<Metrics, EnvError> {
-        if self.phase == Phase::Unstarted {
+        if self.episode.phase == Phase::Unstarted {
             return Err(EnvError::NotReset);
         }
         Ok(self.recorder.finish())
@@ -228,12 +233,12 @@ impl Env {
 
     /// The undiscounted return of the episode so far.
     pub fn episode_return(&self) -> f64 {
-        self.episode_return
+        self.episode.episode_return
     }
 
     /// Env steps taken in this episode.
     pub fn steps(&self) -> usize {
-        self.decisions
+        self.episode.decisions
     }
 
     /// Steps in the horizon (a `max_steps` may end the episode sooner).
@@ -242,7 +247,7 @@ impl Env {
     }
 
     pub fn elevator_rad(&self) -> f64 {
-        self.elevator_rad
+        self.episode.elevator_rad
     }
 
     pub fn altitude_m(&self) -> f64 {
