@@ -6,10 +6,12 @@
 //! - [`rules`]: what an action commands, what a step pays, what the agent sees;
 //! - [`tally`]: the protocol's running sums, one arithmetic for one env and N;
 //! - [`single`]: [`Env`], one episode at a time;
-//! - [`vector`]: [`VectorEnv`], N sub-envs in structure-of-arrays, bit for bit N `Env`s;
+//! - [`vector`]: [`VectorEnv`], N sub-envs in structure-of-arrays, bit for bit N `Env`s,
+//!   stepped in chunks (`chunk`: the passes one thread runs) over `pool`'s threads;
 //! - [`fly`]: protocol flights of many initial states at once, for any batch policy;
 //! - [`state`]: initial states checked against the spec.
 
+mod chunk;
 pub mod error;
 pub mod fly;
 mod pool;

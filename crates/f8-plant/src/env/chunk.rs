@@ -1,0 +1,503 @@
+//! A chunk of a vector env: a contiguous run of sub-envs that one thread steps, as
+//! passes over structure-of-arrays (the plant kernel, the tally, the outputs), each
+//! branch-free and AVX2-compiled; ends of episodes and autoreset after them.
+
+use std::collections::VecDeque;
+
+use crate::batch::{Batch, BatchOutputs};
+use crate::env::rules::{flat, Autoreset, Rules};
+use crate::env::tally::{one_if, Tallies, Tally};
+use crate::env::vector::Ending;
+use crate::isa::avx2_dispatched;
+use crate::plant::PlantState;
+
+/// What a chunk steps with: actions (a fraction of the limit, converted by the chunk's
+/// own thread) or commands (rad).
+#[derive(Clone, Copy)]
+pub(crate) enum Input<'a> {
+    Actions(&'a [f64]),
+    Commands(&'a [f64]),
+}
+
+impl<'a> Input<'a> {
+    pub(crate) fn range(self, from: usize, to: usize) -> Input<'a> {
+        match self {
+            Input::Actions(a) => Input::Actions(&a[from..to]),
+            Input::Commands(c) => Input::Commands(&c[from..to]),
+        }
+    }
+}
+
+/// A contiguous run of sub-envs, stepped by one thread.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Chunk {
+    pub(crate) batch: Batch,
+    pub(crate) commands: Vec<f64>,
+    pub(crate) start_alpha: Vec<f64>,
+    pub(crate) quad: BatchOutputs,
+    pub(crate) tallies: Tallies,
+    /// Env steps of the episode (f64, exact: every lane of the passes a double).
+    pub(crate) decisions: Vec<f64>,
+    pub(crate) returns: Vec<f64>,
+    /// 1: flies this step (0: it resets now, or waits for a reset).
+    pub(crate) live: Vec<f64>,
+    /// 1: still flying within this step's intervals.
+    pub(crate) flying: Vec<f64>,
+    /// 1: departed in this step.
+    pub(crate) departed: Vec<f64>,
+    /// The episode ended: it resets at the next step (NEXT_STEP) or waits (DISABLED).
+    pub(crate) ended: Vec<bool>,
+    /// Never reset yet.
+    pub(crate) fresh: Vec<bool>,
+    pub(crate) queues: Vec<VecDeque<PlantState>>,
+    pub(crate) empty_queues: usize,
+}
+
+/// One chunk's share of a step's outputs.
+pub(crate) struct Out<'a> {
+    pub(crate) obs: &'a mut [f32],
+    pub(crate) reward: &'a mut [f64],
+    pub(crate) terminated: &'a mut [bool],
+    pub(crate) truncated: &'a mut [bool],
+    pub(crate) elevator_deg: &'a mut [f64],
+    pub(crate) altitude_m: &'a mut [f64],
+    pub(crate) stepped: &'a mut [bool],
+}
+
+impl<'a> Out<'a> {
+    pub(crate) fn split_at(self, m: usize, obs_dim: usize) -> (Out<'a>, Out<'a>) {
+        let (obs, obs_rest) = self.obs.split_at_mut(m * obs_dim);
+        let (reward, reward_rest) = self.reward.split_at_mut(m);
+        let (terminated, terminated_rest) = self.terminated.split_at_mut(m);
+        let (truncated, truncated_rest) = self.truncated.split_at_mut(m);
+        let (elevator_deg, elevator_rest) = self.elevator_deg.split_at_mut(m);
+        let (altitude_m, altitude_rest) = self.altitude_m.split_at_mut(m);
+        let (stepped, stepped_rest) = self.stepped.split_at_mut(m);
+        let head = Out {
+            obs,
+            reward,
+            terminated,
+            truncated,
+            elevator_deg,
+            altitude_m,
+            stepped,
+        };
+        let tail = Out {
+            obs: obs_rest,
+            reward: reward_rest,
+            terminated: terminated_rest,
+            truncated: truncated_rest,
+            elevator_deg: elevator_rest,
+            altitude_m: altitude_rest,
+            stepped: stepped_rest,
+        };
+        (head, tail)
+    }
+}
+
+/// What a chunk's step ended, indices in the whole vector.
+#[derive(Default)]
+pub(crate) struct ChunkEnds {
+    pub(crate) endings: Vec<Ending>,
+    pub(crate) hungry: Vec<usize>,
+}
+
+impl Chunk {
+    pub(crate) fn new(rules: &Rules, m: usize) -> Chunk {
+        let zero = PlantState::zeros();
+        Chunk {
+            batch: Batch::new(rules.plant, m),
+            commands: vec![0.0; m],
+            start_alpha: vec![0.0; m],
+            quad: BatchOutputs {
+                cost: vec![0.0; m],
+                altitude_change_m: vec![0.0; m],
+            },
+            tallies: Tallies::new(m, &rules.tally.start(&flat(&zero))),
+            decisions: vec![0.0; m],
+            returns: vec![0.0; m],
+            live: vec![0.0; m],
+            flying: vec![0.0; m],
+            departed: vec![0.0; m],
+            ended: vec![true; m],
+            fresh: vec![true; m],
+            queues: vec![VecDeque::new(); m],
+            empty_queues: m,
+        }
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        self.decisions.len()
+    }
+
+    pub(crate) fn reset_to(&mut self, rules: &Rules, j: usize, state: &PlantState) {
+        self.batch.set(j, state);
+        self.tallies.set(j, &rules.tally.start(&flat(state)));
+        self.decisions[j] = 0.0;
+        self.returns[j] = 0.0;
+        self.ended[j] = false;
+        self.fresh[j] = false;
+    }
+
+    /// Reset sub-env `j` to the next state of its queue (the caller checked it is
+    /// not empty); true when that emptied the queue.
+    pub(crate) fn reset_from_queue(&mut self, rules: &Rules, j: usize) -> bool {
+        let state = self.queues[j]
+            .pop_front()
+            .expect("the step checked the queues");
+        self.reset_to(rules, j, &state);
+        let emptied = self.queues[j].is_empty();
+        self.empty_queues += emptied as usize;
+        emptied
+    }
+
+    pub(crate) fn push(&mut self, j: usize, states: &[PlantState]) {
+        if states.is_empty() {
+            return;
+        }
+        self.empty_queues -= self.queues[j].is_empty() as usize;
+        self.queues[j].extend(states.iter().copied());
+    }
+
+    pub(crate) fn clear_queue(&mut self, j: usize) {
+        self.empty_queues += !self.queues[j].is_empty() as usize;
+        self.queues[j].clear();
+    }
+
+    avx2_dispatched! {
+        /// Tallies one control interval of every sub-env still flying (those that stop
+        /// flying in it get 0 in `flying`).
+        pub fn tally_interval(&mut self, rules: &Rules, all: bool, first: bool, reward: &mut [f64])
+            = tally_interval_kernel, tally_interval_avx2;
+    }
+
+    #[inline(always)]
+    fn tally_interval_kernel(&mut self, rules: &Rules, all: bool, first: bool, reward: &mut [f64]) {
+        let m = self.len();
+        let b = &self.batch;
+        let t = self.tallies.slices(m);
+        // Two direct calls, not a function pointer: each is inlined into this
+        // AVX2-compiled body.
+        macro_rules! pass {
+            ($all:literal) => {
+                tally_pass::<$all>(
+                    rules,
+                    first,
+                    &b.alpha[..m],
+                    &b.theta[..m],
+                    &b.pitch_rate[..m],
+                    &b.elevator[..m],
+                    &self.quad.cost[..m],
+                    &self.quad.altitude_change_m[..m],
+                    &self.commands[..m],
+                    &self.start_alpha[..m],
+                    &mut self.flying[..m],
+                    &mut self.departed[..m],
+                    &mut reward[..m],
+                    t.steps,
+                    t.cost,
+                    t.altitude_m,
+                    t.min_altitude_m,
+                    t.peak_alpha_rad,
+                    t.steps_above_stall,
+                    t.steps_at_limit,
+                    t.peak_elevator_rad,
+                    t.outside_until,
+                    t.diverged,
+                )
+            };
+        }
+        if all {
+            pass!(true)
+        } else {
+            pass!(false)
+        }
+    }
+
+    avx2_dispatched! {
+        /// Who flies this step (1 in `live` and `flying`); returns how many do not.
+        pub fn start_step(&mut self, reward: &mut [f64]) -> usize
+            = start_step_kernel, start_step_avx2;
+    }
+
+    #[inline(always)]
+    fn start_step_kernel(&mut self, reward: &mut [f64]) -> usize {
+        let m = self.len();
+        let (ended, live, flying) = (&self.ended[..m], &mut self.live[..m], &mut self.flying[..m]);
+        let (departed, reward) = (&mut self.departed[..m], &mut reward[..m]);
+        let mut idle = 0usize;
+        for j in 0..m {
+            let l = one_if(!ended[j]);
+            live[j] = l;
+            flying[j] = l;
+            departed[j] = 0.0;
+            reward[j] = 0.0;
+            idle += ended[j] as usize;
+        }
+        idle
+    }
+
+    avx2_dispatched! {
+        /// The step's outputs of every sub-env.
+        pub fn finish_step(&mut self, rules: &Rules, all: bool, max_decisions: f64, out: &mut Out<'_>)
+            = finish_step_kernel, finish_step_avx2;
+    }
+
+    #[inline(always)]
+    fn finish_step_kernel(
+        &mut self,
+        rules: &Rules,
+        all: bool,
+        max_decisions: f64,
+        out: &mut Out<'_>,
+    ) {
+        match (rules.obs_dim, all) {
+            (3, true) => self.finish_step_dim::<3, true>(rules, max_decisions, out),
+            (3, false) => self.finish_step_dim::<3, false>(rules, max_decisions, out),
+            (_, true) => self.finish_step_dim::<4, true>(rules, max_decisions, out),
+            (_, false) => self.finish_step_dim::<4, false>(rules, max_decisions, out),
+        }
+    }
+
+    /// Branch-free over the sub-envs; `D` the observation's width, so that its
+    /// rows are fixed-size writes; `ALL`: every sub-env flew this step.
+    #[inline(always)]
+    fn finish_step_dim<const D: usize, const ALL: bool>(
+        &mut self,
+        rules: &Rules,
+        max_decisions: f64,
+        out: &mut Out<'_>,
+    ) {
+        let m = self.len();
+        let b = &self.batch;
+        let (alpha, theta, q, elev) = (
+            &b.alpha[..m],
+            &b.theta[..m],
+            &b.pitch_rate[..m],
+            &b.elevator[..m],
+        );
+        let (live, departed, commands) =
+            (&self.live[..m], &self.departed[..m], &self.commands[..m]);
+        let (decisions, returns) = (&mut self.decisions[..m], &mut self.returns[..m]);
+        let (steps, altitude) = (&self.tallies.steps[..m], &self.tallies.altitude_m[..m]);
+        let (reward, terminated, truncated) = (
+            &out.reward[..m],
+            &mut out.terminated[..m],
+            &mut out.truncated[..m],
+        );
+        let (stepped_out, elevator_deg, altitude_m) = (
+            &mut out.stepped[..m],
+            &mut out.elevator_deg[..m],
+            &mut out.altitude_m[..m],
+        );
+        let obs = &mut out.obs[..m * D];
+        let horizon = rules.horizon_intervals as f64;
+        for j in 0..m {
+            let stepped = ALL || live[j] != 0.0;
+            decisions[j] += if ALL { 1.0 } else { live[j] };
+            let s = [alpha[j], theta[j], q[j], elev[j]];
+            returns[j] = if stepped {
+                returns[j] + reward[j]
+            } else {
+                returns[j]
+            };
+            let dep = departed[j] != 0.0;
+            let at_end = (steps[j] >= horizon) | (decisions[j] >= max_decisions);
+            let trunc = stepped & !dep & at_end;
+            terminated[j] = dep;
+            truncated[j] = trunc;
+            stepped_out[j] = stepped;
+            rules.observe(&s, &mut obs[j * D..(j + 1) * D]);
+            let applied_deg = rules.applied(commands[j], s[3]).to_degrees();
+            elevator_deg[j] = if stepped { applied_deg } else { 0.0 };
+            altitude_m[j] = if stepped { altitude[j] } else { 0.0 };
+        }
+    }
+
+    /// One env step of every sub-env of the chunk; `offset` is the index of its first.
+    pub(crate) fn run(
+        &mut self,
+        rules: &Rules,
+        input: Input<'_>,
+        max_decisions: usize,
+        autoreset: Autoreset,
+        offset: usize,
+        mut out: Out<'_>,
+    ) -> ChunkEnds {
+        let m = self.len();
+        let d = rules.obs_dim;
+        match input {
+            Input::Commands(c) => self.commands.copy_from_slice(c),
+            Input::Actions(a) => {
+                for (c, &a) in self.commands.iter_mut().zip(a) {
+                    *c = rules.command(a);
+                }
+            }
+        }
+        // Who flies: the kernel steps every plant, so those that do not (resetting,
+        // waiting, or stopped within the step) get their state back afterwards.
+        let mut held: Vec<(usize, PlantState)> = Vec::new();
+        let idle = self.start_step(out.reward);
+        if idle > 0 {
+            for j in 0..m {
+                if self.live[j] == 0.0 {
+                    held.push((j, self.batch.get(j)));
+                }
+            }
+        }
+        for r in 0..rules.action_repeat {
+            self.start_alpha.copy_from_slice(&self.batch.alpha);
+            self.batch
+                .step_with_quadratures(&self.commands, &mut self.quad);
+            // Every sub-env flies through the first interval when none is idle.
+            self.tally_interval(rules, idle == 0 && r == 0, r == 0, out.reward);
+            if r + 1 == rules.action_repeat {
+                break;
+            }
+            for j in 0..m {
+                let stopped_now = self.live[j] != 0.0 && self.flying[j] == 0.0;
+                if stopped_now && !held.iter().any(|&(h, _)| h == j) {
+                    held.push((j, self.batch.get(j)));
+                }
+            }
+            if !self.flying.iter().any(|&f| f != 0.0) {
+                break;
+            }
+        }
+        for (j, state) in &held {
+            self.batch.set(*j, state);
+        }
+        self.finish_step(rules, idle == 0, max_decisions as f64, &mut out);
+        let ends = out
+            .terminated
+            .iter()
+            .zip(out.truncated.iter())
+            .any(|(&a, &b)| a | b);
+        let mut result = ChunkEnds::default();
+        if ends {
+            for j in 0..m {
+                if !(out.terminated[j] | out.truncated[j]) {
+                    continue;
+                }
+                let s = flat(&self.batch.get(j));
+                let mut final_observation = [0f32; 4];
+                final_observation[..d].copy_from_slice(&out.obs[j * d..(j + 1) * d]);
+                result.endings.push(Ending {
+                    index: offset + j,
+                    metrics: rules.tally.finish(&self.tallies.get(j), &s),
+                    episode_return: self.returns[j],
+                    steps: self.decisions[j] as usize,
+                    final_observation,
+                });
+                if autoreset == Autoreset::SameStep {
+                    if self.reset_from_queue(rules, j) {
+                        result.hungry.push(offset + j);
+                    }
+                    rules.observe(&flat(&self.batch.get(j)), &mut out.obs[j * d..(j + 1) * d]);
+                } else {
+                    self.ended[j] = true;
+                }
+            }
+        }
+        if autoreset == Autoreset::NextStep {
+            for &(j, _) in &held {
+                if self.live[j] != 0.0 {
+                    continue;
+                }
+                if self.reset_from_queue(rules, j) {
+                    result.hungry.push(offset + j);
+                }
+                rules.observe(&flat(&self.batch.get(j)), &mut out.obs[j * d..(j + 1) * d]);
+            }
+        }
+        result.hungry.sort_unstable();
+        result
+    }
+}
+
+/// One control interval's tally of every sub-env still flying, branch-free. Every
+/// array is its own argument: the compiler then knows that none aliases another and
+/// vectorises the loop (through struct fields it would have to check at run time).
+///
+/// `ALL`: every sub-env flies (the common step: no resets, no waiting, no departure
+/// earlier in the step), so the selects on `flying` fold away.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn tally_pass<const ALL: bool>(
+    rules: &Rules,
+    first: bool,
+    alpha: &[f64],
+    theta: &[f64],
+    q: &[f64],
+    elev: &[f64],
+    cost: &[f64],
+    dh: &[f64],
+    commands: &[f64],
+    start_alpha: &[f64],
+    flying: &mut [f64],
+    departed: &mut [f64],
+    reward: &mut [f64],
+    steps: &mut [f64],
+    total_cost: &mut [f64],
+    altitude_m: &mut [f64],
+    min_altitude_m: &mut [f64],
+    peak_alpha_rad: &mut [f64],
+    steps_above_stall: &mut [f64],
+    steps_at_limit: &mut [f64],
+    peak_elevator_rad: &mut [f64],
+    outside_until: &mut [f64],
+    diverged_once: &mut [f64],
+) {
+    let m = alpha.len();
+    let horizon = rules.horizon_intervals as f64;
+    let (theta, q, elev, cost, dh) = (&theta[..m], &q[..m], &elev[..m], &cost[..m], &dh[..m]);
+    let (commands, start_alpha) = (&commands[..m], &start_alpha[..m]);
+    let (flying, departed, reward) = (&mut flying[..m], &mut departed[..m], &mut reward[..m]);
+    let (steps, total_cost, altitude_m) =
+        (&mut steps[..m], &mut total_cost[..m], &mut altitude_m[..m]);
+    let (min_altitude_m, peak_alpha_rad) = (&mut min_altitude_m[..m], &mut peak_alpha_rad[..m]);
+    let (steps_above_stall, steps_at_limit) =
+        (&mut steps_above_stall[..m], &mut steps_at_limit[..m]);
+    let (peak_elevator_rad, outside_until) = (&mut peak_elevator_rad[..m], &mut outside_until[..m]);
+    let diverged_once = &mut diverged_once[..m];
+    // No count of those that stop here: a floating-point sum is a reduction the
+    // compiler may not reorder, so it would keep the loop scalar.
+    for j in 0..m {
+        let f = ALL || flying[j] != 0.0;
+        let s = [alpha[j], theta[j], q[j], elev[j]];
+        let applied = rules.applied(commands[j], s[3]);
+        let diverged = rules.diverged(&s);
+        let t = Tally {
+            steps: steps[j],
+            cost: total_cost[j],
+            altitude_m: altitude_m[j],
+            min_altitude_m: min_altitude_m[j],
+            peak_alpha_rad: peak_alpha_rad[j],
+            steps_above_stall: steps_above_stall[j],
+            steps_at_limit: steps_at_limit[j],
+            peak_elevator_rad: peak_elevator_rad[j],
+            outside_until: outside_until[j],
+            diverged: diverged_once[j],
+        };
+        let n = rules
+            .tally
+            .record(&t, start_alpha[j], applied, &s, cost[j], dh[j], diverged);
+        let pick = |new: f64, old: f64| if f { new } else { old };
+        steps[j] = pick(n.steps, t.steps);
+        total_cost[j] = pick(n.cost, t.cost);
+        altitude_m[j] = pick(n.altitude_m, t.altitude_m);
+        min_altitude_m[j] = pick(n.min_altitude_m, t.min_altitude_m);
+        peak_alpha_rad[j] = pick(n.peak_alpha_rad, t.peak_alpha_rad);
+        steps_above_stall[j] = pick(n.steps_above_stall, t.steps_above_stall);
+        steps_at_limit[j] = pick(n.steps_at_limit, t.steps_at_limit);
+        peak_elevator_rad[j] = pick(n.peak_elevator_rad, t.peak_elevator_rad);
+        outside_until[j] = pick(n.outside_until, t.outside_until);
+        diverged_once[j] = pick(n.diverged, t.diverged);
+        let pay = rules.reward(cost[j], diverged);
+        let sum = if first { pay } else { reward[j] + pay };
+        reward[j] = pick(sum, reward[j]);
+        departed[j] = if f & diverged { 1.0 } else { departed[j] };
+        let stop = f & (diverged | (n.steps >= horizon));
+        flying[j] = if stop { 0.0 } else { flying[j] };
+    }
+}
