@@ -24,6 +24,8 @@ import report  # noqa: E402
 import train_sb3  # noqa: E402
 
 import f8stall  # noqa: E402
+from f8stall.compare import flying  # noqa: E402
+from f8stall.compare.controllers import Controller  # noqa: E402
 
 PAPER_ALPHA0_DEG = (25.69, 25.99, 27.0, 30.0, 35.0)
 CONTROLLERS = (
@@ -167,7 +169,7 @@ def test_optimal_horizon_settles():
 
 
 def test_batched_flying_matches_the_protocol_and_the_native_envelope():
-    """report.fly_batch / report.envelope (the route of every Python policy) against
+    """flying.fly_batch / flying.envelope (the route of every Python policy) against
     f8stall.run_protocol and the crate's envelope, on the linear law hidden behind a
     plain Python predict."""
 
@@ -179,13 +181,13 @@ def test_batched_flying_matches_the_protocol_and_the_native_envelope():
             return self.inner.predict(obs, state, episode_start, deterministic)
 
     policy = PythonLinear()
-    batch = report.fly_batch(policy, [20.0, 25.69, 26.5])
+    batch = flying.fly_batch(policy, [20.0, 25.69, 26.5])
     for a, m in zip([20.0, 25.69, 26.5], batch, strict=True):
         ref = f8stall.run_protocol(policy, alpha0_deg=a)
         assert m["recovered"] == ref["recovered"]
         assert m["cost"] == pytest.approx(ref["cost"], rel=1e-12)
         assert m["steps"] == ref["steps"]
-    ours = report.envelope(report.Controller("linear", "python", policy))
+    ours = flying.envelope(Controller("linear", "python", policy))
     native = f8stall.envelope(f8stall.LinearPolicy())
     assert ours["alpha0_deg"] == pytest.approx(native["alpha0_deg"], abs=0.011)
 
