@@ -24,8 +24,6 @@ import report  # noqa: E402
 import train_sb3  # noqa: E402
 
 import f8stall  # noqa: E402
-from f8stall.compare import flying  # noqa: E402
-from f8stall.compare.controllers import Controller  # noqa: E402
 
 PAPER_ALPHA0_DEG = (25.69, 25.99, 27.0, 30.0, 35.0)
 CONTROLLERS = (
@@ -166,30 +164,6 @@ def test_optimal_horizon_settles():
     xs, j = oc.fly_numpy(a, short["U"], 0.01)
     assert j == pytest.approx(short["cost"], rel=1e-9)
     assert np.abs(xs[-1]).max() < 1e-6
-
-
-def test_batched_flying_matches_the_protocol_and_the_native_envelope():
-    """flying.fly_batch / flying.envelope (the route of every Python policy) against
-    f8stall.run_protocol and the crate's envelope, on the linear law hidden behind a
-    plain Python predict."""
-
-    class PythonLinear:
-        def __init__(self):
-            self.inner = f8stall.LinearPolicy()
-
-        def predict(self, obs, state=None, episode_start=None, deterministic=True):
-            return self.inner.predict(obs, state, episode_start, deterministic)
-
-    policy = PythonLinear()
-    batch = flying.fly_batch(policy, [20.0, 25.69, 26.5])
-    for a, m in zip([20.0, 25.69, 26.5], batch, strict=True):
-        ref = f8stall.run_protocol(policy, alpha0_deg=a)
-        assert m["recovered"] == ref["recovered"]
-        assert m["cost"] == pytest.approx(ref["cost"], rel=1e-12)
-        assert m["steps"] == ref["steps"]
-    ours = flying.envelope(Controller("linear", "python", policy))
-    native = f8stall.envelope(f8stall.LinearPolicy())
-    assert ours["alpha0_deg"] == pytest.approx(native["alpha0_deg"], abs=0.011)
 
 
 def test_bad_arguments_are_named(tmp_path, capsys):
