@@ -457,6 +457,13 @@ impl EnvSpec {
         (self.horizon_s / self.dt_s).round() as usize
     }
 
+    /// Env steps in the horizon: the last one may hold its command over fewer
+    /// intervals, so that the episode ends at the horizon in plant time.
+    pub fn horizon_steps(&self) -> usize {
+        self.max_episode_steps()
+            .div_ceil(self.action_repeat.max(1) as usize)
+    }
+
     /// A draw from the initial-state distribution (elevator at neutral).
     pub fn sample_initial_state<R: Rng + ?Sized>(&self, rng: &mut R) -> PlantState {
         let s = &self.initial_state;

@@ -109,7 +109,7 @@ impl Spec {
     /// Env steps in the horizon (`horizon_s / (dt_s * action_repeat)`, rounded up).
     #[getter]
     fn max_episode_steps(&self) -> usize {
-        f8_plant::env::Rules::new(&self.inner).horizon_steps()
+        self.inner.horizon_steps()
     }
     /// Control intervals of `dt_s` in the horizon.
     #[getter]

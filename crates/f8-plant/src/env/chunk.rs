@@ -345,6 +345,12 @@ impl Chunk {
                 }
             }
         }
+        // With a repeated command, which flying sub-envs stopped (and were held) already.
+        let mut stopped = if rules.action_repeat > 1 {
+            vec![false; m]
+        } else {
+            Vec::new()
+        };
         for r in 0..rules.action_repeat {
             self.start_alpha.copy_from_slice(&self.batch.alpha);
             self.batch
@@ -354,9 +360,9 @@ impl Chunk {
             if r + 1 == rules.action_repeat {
                 break;
             }
-            for j in 0..m {
-                let stopped_now = self.live[j] != 0.0 && self.flying[j] == 0.0;
-                if stopped_now && !held.iter().any(|&(h, _)| h == j) {
+            for (j, done) in stopped.iter_mut().enumerate() {
+                if self.live[j] != 0.0 && self.flying[j] == 0.0 && !*done {
+                    *done = true;
                     held.push((j, self.batch.get(j)));
                 }
             }

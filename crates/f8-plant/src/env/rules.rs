@@ -47,10 +47,9 @@ impl Rules {
         }
     }
 
-    /// Env steps in the horizon: the last one may hold its command over fewer
-    /// intervals, so that the episode ends at the horizon in plant time.
+    /// Env steps in the horizon (`EnvSpec::horizon_steps`).
     pub fn horizon_steps(&self) -> usize {
-        self.horizon_intervals.div_ceil(self.action_repeat)
+        self.spec.horizon_steps()
     }
 
     /// The elevator command (rad) of an action (a fraction of the limit, finite).

@@ -89,7 +89,6 @@ pub struct VectorEnv {
     max_decisions: Option<usize>,
     autoreset: Autoreset,
     chunks: Vec<Chunk>,
-    commands: Vec<f64>,
 }
 
 impl VectorEnv {
@@ -128,7 +127,6 @@ impl VectorEnv {
             max_decisions: max_steps,
             autoreset,
             chunks,
-            commands: vec![0.0; num_envs],
         })
     }
 
