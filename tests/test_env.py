@@ -16,7 +16,7 @@ import pytest
 import f8stall
 from f8stall import F8StallEnv, LinearPolicy
 
-IDS = ["F8Stall-v0", "F8StallFull-v0", "F8StallLag-v0"]
+IDS = ["F8Stall-v0", "F8StallFull-v0", "F8StallLag-v0", "F8StallRobust-v0", "F8StallFault-v0"]
 
 
 def test_every_builtin_spec_is_registered_and_truncates_at_its_own_horizon():

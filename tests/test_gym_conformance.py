@@ -381,4 +381,5 @@ def test_vector_env_is_sync_vector_env_through_a_divergence(env_id):
     actions = np.full((60, NUM_ENVS, 1), -1.0, dtype=np.float32)
     infos = assert_same_steps(vec, sync, actions)
     ended = [info for info in infos if "_diverged" in info and info["_diverged"].any()]
-    assert ended and ended[0]["diverged"].all()
+    # A drawn plant may survive the start that departs the nominal one.
+    assert ended and (ended[0]["diverged"].all() or f8stall.Spec.builtin(env_id).stochastic)

@@ -1,7 +1,8 @@
 """f8stall: the F-8 Crusader stall-recovery benchmark.
 
 ``import f8stall`` registers every built-in spec as a Gymnasium id (``F8Stall-v0``,
-``F8StallFull-v0``, ``F8StallLag-v0``); ``gymnasium.make("f8stall:F8Stall-v0")``
+``F8StallFull-v0``, ``F8StallLag-v0``, and the robustness suite's ``F8StallRobust-v0``
+and ``F8StallFault-v0``); ``gymnasium.make("f8stall:F8Stall-v0")``
 imports it on its own.
 """
 
@@ -20,6 +21,7 @@ from f8stall.policies import (
     load_policy,
 )
 from f8stall.protocol import envelope, run_protocol, run_protocols, simulate
+from f8stall.robust import recovery_probability, robust_envelope
 from f8stall.vector import F8StallVectorEnv
 
 
@@ -58,6 +60,8 @@ __all__ = [
     "classical_policies",
     "envelope",
     "load_policy",
+    "recovery_probability",
+    "robust_envelope",
     "register_envs",
     "run_protocol",
     "run_protocols",

@@ -28,6 +28,35 @@ def draw_initial_states(spec: Spec, rng: np.random.Generator, k: int) -> np.ndar
     return np.deg2rad(rng.uniform(low, high, size=(k, 3)))
 
 
+#: Episode seeds are drawn below this (numpy's int64 draws, exact as Python ints).
+SEED_BOUND = 2**62
+
+
+def draw_episode(spec: Spec, rng: np.random.Generator) -> tuple[list[float], int | None]:
+    """One episode's draws: the initial state and, for a spec with robustness tables,
+    the episode seed that decides its plant, gusts and sensor noise (None otherwise,
+    and nothing more drawn: the nominal ids draw as they always did)."""
+    state = draw_initial_state(spec, rng)
+    if not spec.stochastic:
+        return state, None
+    return state, int(rng.integers(SEED_BOUND))
+
+
+def draw_episodes(
+    spec: Spec, rng: np.random.Generator, k: int
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """``k`` successive ``draw_episode`` draws: ``(k, 3)`` states and ``(k,)`` uint64
+    seeds (None without robustness tables), in the single env's order."""
+    if not spec.stochastic:
+        return draw_initial_states(spec, rng, k), None
+    states, seeds = [], []
+    for _ in range(k):
+        state, seed = draw_episode(spec, rng)
+        states.append(state)
+        seeds.append(seed)
+    return np.asarray(states, dtype=np.float64), np.asarray(seeds, dtype=np.uint64)
+
+
 def state_from_options(spec: Spec, options: Mapping[str, Any]) -> list[float] | None:
     """The initial state the options ask for, or None to draw one. Raises ValueError
     naming any option that is unknown or impossible."""

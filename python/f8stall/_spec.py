@@ -32,9 +32,18 @@ SPEC_KWARGS = (
     "divergence",
     "recovery",
     "reward",
+    "uncertainty",
+    "turbulence",
+    "sensor",
+    "fault",
 )
 
 _TABLES = ("initial_state", "divergence", "recovery", "reward")
+
+#: The robustness tables (docs/robustness.md): a dict sets (some of) a table's
+#: fields, ``None`` turns the table off; ``fault`` is replaced whole, since its keys
+#: depend on its kind.
+ROBUST_TABLES = ("uncertainty", "turbulence", "sensor", "fault")
 
 
 def make_spec(env_id: str, kwargs: dict[str, Any]) -> Spec:
@@ -74,6 +83,16 @@ def make_spec(env_id: str, kwargs: dict[str, Any]) -> Spec:
                 raise SpecError(f"{table}={value!r}: must be a dict of its fields")
             # A partial table keeps the spec's other fields.
             patch[table] = {**base[table], **value}
+    for table in ROBUST_TABLES:
+        if table in kwargs:
+            value = kwargs[table]
+            if value is None:
+                patch[table] = None
+                continue
+            if not isinstance(value, dict):
+                raise SpecError(f"{table}={value!r}: must be a dict of its fields or None")
+            given = base.get(table) if table != "fault" else None
+            patch[table] = {**(given or {}), **value}
     actuator = _actuator(base["actuator"], kwargs)
     if actuator is not None:
         patch["actuator"] = actuator
@@ -99,6 +118,8 @@ def _plain(key: str, value: Any) -> Any:
     integers are ``SpecError``s naming the keyword."""
     if isinstance(value, dict):
         return {k: _plain(f"{key}.{k}", v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(f"{key}[{i}]", v) for i, v in enumerate(value)]
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):

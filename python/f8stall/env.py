@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 from typing import Any
@@ -11,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from f8stall import _native
-from f8stall._initial import draw_initial_state, state_from_options
+from f8stall._initial import draw_episode, draw_initial_state, state_from_options
 from f8stall._spec import make_spec
 from f8stall.typing import EpisodeMetrics
 
@@ -36,6 +37,19 @@ class F8StallEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``F8Stall-v0`` | control-affine (the paper's eq. 6) | ideal |
     | ``F8StallFull-v0`` | Garrard-Jordan full model (terms in u) | ideal |
     | ``F8StallLag-v0`` | control-affine | lag, tau 0.05 s, 60 deg/s |
+    | ``F8StallRobust-v0`` | control-affine, drawn coefficients, turbulence, sensor noise | ideal |
+    | ``F8StallFault-v0`` | control-affine, elevator effectiveness loss | ideal |
+
+    The robustness suite (docs/robustness.md): ``F8StallRobust-v0`` draws each
+    episode's coefficients (damping and the nonlinear terms within +-20 %, static
+    stability and control power within +-10 %: the derivatives hardest and easiest to
+    identify), flies it in moderate Dryden turbulence at 30,000 ft (sigma_w 1.8 m/s,
+    L_w = 875 ft, MIL-F-8785C / MIL-HDBK-1797) and shows it through air-data and
+    rate-gyro noise (0.1 deg, 0.05 deg, 0.1 deg/s, 1 sigma). ``F8StallFault-v0`` loses
+    25 to 75 % of the elevator's effect (battle damage, a partly separated surface)
+    from a time drawn in [0, 3] s, while the recovery is under way. The draws come
+    from an episode seed that ``reset`` draws from ``np_random`` after the initial
+    state; ``reset``'s ``info["plant"]`` names the plant drawn.
 
     ## Action Space
 
@@ -107,6 +121,9 @@ class F8StallEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``divergence_penalty``: paid on divergence (100).
     - ``actuator``: ``"ideal"``, ``"lag"`` (with ``tau_s`` and optionally
       ``rate_limit_deg_s``) or a dict ``{"kind": "lag", "tau_s": ..}``.
+    - ``uncertainty``, ``turbulence``, ``sensor``, ``fault``: the robustness tables
+      (docs/robustness.md), dicts of their fields or None to turn one off; off in the
+      first three ids.
     - ``initial_state``, ``divergence``, ``recovery``, ``reward``: dicts of (some of)
       the spec's tables of those names. ``reward={"l1_weight": w}`` is the reward
       variant: each control interval also pays ``w * dt * (|alpha| + |theta| + |q|)``
@@ -158,17 +175,39 @@ class F8StallEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         state = None if options is None else state_from_options(self.plant_spec, options)
-        if state is None:
+        episode_seed = None
+        if self.plant_spec.stochastic:
+            # Every reset draws a state and a seed, given options or not, so that the
+            # episodes after it are the same either way (and the vector env's too).
+            drawn, episode_seed = draw_episode(self.plant_spec, self.np_random)
+            state = drawn if state is None else state
+        elif state is None:
             state = draw_initial_state(self.plant_spec, self.np_random)
         limits = [n for n in (_outer_time_limit(self), self._max_episode_steps) if n is not None]
         limit = min(limits) if limits else None
         try:
-            obs = self._core.reset(state, limit)
+            obs = self._core.reset(state, limit, episode_seed)
         except ValueError as e:
             raise ValueError(f"reset options {options}: {e}") from None
         if self.render_mode == "human":
             self.render()
-        return obs, {}
+        info: dict[str, Any] = {}
+        if episode_seed is not None:
+            info["plant"] = self.plant()
+        return obs, info
+
+    def plant(self) -> dict[str, Any] | None:
+        """The plant this episode drew: ``{"seed", "coefficients": {name: value},
+        "fault": None or {"kind", "time_s", "value"}}``; None for the nominal ids
+        (no robustness tables) and before the first reset."""
+        text = self._core.plant_json()
+        return None if text is None else json.loads(text)
+
+    @property
+    def observed_state(self) -> np.ndarray:
+        """The state as the agent measures it (``[sensor]``: delayed, biased, noisy;
+        the plant state otherwise); reward, metrics and termination use ``state``."""
+        return self._core.observed_state
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         out = self._core.step(action)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import numpy as np
@@ -11,7 +12,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from f8stall import _native
-from f8stall._initial import draw_initial_states, state_from_options
+from f8stall._initial import draw_episodes, state_from_options
 from f8stall._spec import make_spec
 from f8stall.env import F8StallEnv, check_max_episode_steps
 from f8stall.typing import EpisodeMetrics
@@ -106,10 +107,10 @@ class F8StallVectorEnv(VectorEnv):
         self._seeds: list[int | None] = [None] * self.num_envs
 
     def _refill(self, indices: np.ndarray) -> None:
-        draws = [
-            draw_initial_states(self.plant_spec, self._rngs[i], self.draws_ahead) for i in indices
-        ]
-        self._core.push_initial_states([int(i) for i in indices], np.stack(draws))
+        draws = [draw_episodes(self.plant_spec, self._rngs[i], self.draws_ahead) for i in indices]
+        states = np.stack([d[0] for d in draws])
+        seeds = None if draws[0][1] is None else np.stack([d[1] for d in draws])
+        self._core.push_initial_states([int(i) for i in indices], states, seeds)
 
     @property
     def np_random_seed(self) -> tuple[int | None, ...]:
@@ -163,13 +164,40 @@ class F8StallVectorEnv(VectorEnv):
         hungry = [i for i in indices if self._core.queue_len(int(i)) == 0]
         if hungry:
             self._refill(np.array(hungry))
-        return self._core.observations(), {}
+        info: dict[str, Any] = {}
+        if self.plant_spec.stochastic:
+            # Batched as SyncVectorEnv batches the single env's reset info.
+            for i in indices:
+                info = self._add_info(info, {"plant": self.plant(int(i))}, int(i))
+        return self._core.observations(), info
+
+    def plant(self, i: int) -> dict[str, Any] | None:
+        """The plant sub-env ``i``'s episode drew (see ``F8StallEnv.plant``)."""
+        text = self._core.plant_json(int(i))
+        return None if text is None else json.loads(text)
 
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if self._rngs[0] is None:
             raise RuntimeError("step() before reset(): call reset() first")
+        out = self._step(actions)
+        if not self.plant_spec.stochastic:
+            return out
+        # The new episodes' reset infos (their plants), where SyncVectorEnv puts them:
+        # the autoreset step (NEXT_STEP) or the ending one (SAME_STEP).
+        obs, rewards, terminated, truncated, info = out
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            reset_now = info.get("_final_obs", np.zeros(self.num_envs, dtype=np.bool_))
+        else:
+            reset_now = ~info["_elevator_deg"]
+        for i in np.flatnonzero(reset_now):
+            info = self._add_info(info, {"plant": self.plant(int(i))}, int(i))
+        return obs, rewards, terminated, truncated, info
+
+    def _step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         obs, rewards, terminated, truncated, info, extra = self._core.step(actions)
         if extra is None:
             return obs, rewards, terminated, truncated, info

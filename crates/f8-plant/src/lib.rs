@@ -17,6 +17,7 @@ pub mod plant;
 pub mod protocol;
 pub mod report;
 mod rk4;
+pub mod robust;
 mod sine;
 pub mod spec;
 

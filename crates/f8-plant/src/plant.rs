@@ -8,10 +8,10 @@
 
 use nalgebra::{Matrix4, SMatrix, Vector3, Vector4};
 
-use crate::elevator::Elevator;
+use crate::elevator::{Elevator, Lag};
 use crate::isa::avx2_dispatched;
 use crate::model::Model;
-use crate::rk4::{self, Z};
+use crate::rk4::{self, Disturbed, Dynamics, Z};
 
 /// Evaluates `$body` with the consts `$full` (the full model) and `$lag` (the lagged
 /// actuator) set to `$plant`'s kind, so that the kernel is compiled branch-free for
@@ -140,24 +140,62 @@ impl Plant {
         state: &PlantState,
         c: f64,
     ) -> (Z, f64, f64) {
-        let lag = self.elevator.lag();
+        self.interval_with::<rk4::Nominal<FULL>, LAG, QUAD>(
+            rk4::Nominal::<FULL>,
+            self.elevator.lag(),
+            state,
+            c,
+        )
+    }
+
+    #[inline(always)]
+    fn interval_with<D: Dynamics, const LAG: bool, const QUAD: bool>(
+        &self,
+        dynamics: D,
+        lag: Lag,
+        state: &PlantState,
+        c: f64,
+    ) -> (Z, f64, f64) {
         let z = Self::start::<LAG>(state, c);
         if self.substeps == 1 {
             // The paper's setting, without the loop's bookkeeping, and with the step
             // read as it is: `h()`'s division would head the chain of stages.
-            let s = rk4::substep::<FULL, LAG, QUAD>(lag, z, c, self.dt_s);
+            let s = rk4::substep_with::<D, LAG, QUAD>(dynamics, lag, z, c, self.dt_s);
             return (s.z, s.cost, s.altitude_m);
         }
         let h = self.h();
         let mut z = z;
         let (mut cost, mut altitude) = (0.0, 0.0);
         for _ in 0..self.substeps {
-            let s = rk4::substep::<FULL, LAG, QUAD>(lag, z, c, h);
+            let s = rk4::substep_with::<D, LAG, QUAD>(dynamics, lag, z, c, h);
             z = s.z;
             cost += s.cost;
             altitude += s.altitude_m;
         }
         (z, cost, altitude)
+    }
+
+    /// `step` of a drawn plant in its air (`robust::World`): the dynamics' own
+    /// coefficients, gust and elevator effectiveness, and the actuator's lag (its
+    /// rate limit may have failed).
+    pub(crate) fn step_disturbed(
+        &self,
+        dynamics: Disturbed,
+        lag: Lag,
+        state: &PlantState,
+        command_rad: f64,
+    ) -> StepOutput {
+        let c = self.elevator.saturate(command_rad);
+        let (z, cost, altitude_change_m) = if self.elevator.has_lag() {
+            self.interval_with::<Disturbed, true, true>(dynamics, lag, state, c)
+        } else {
+            self.interval_with::<Disturbed, false, true>(dynamics, lag, state, c)
+        };
+        StepOutput {
+            state: PlantState::from(z),
+            cost,
+            altitude_change_m,
+        }
     }
 
     avx2_dispatched! {

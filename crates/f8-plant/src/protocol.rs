@@ -129,16 +129,17 @@ fn fly(
     spec: &EnvSpec,
     controller: &dyn Controller,
     initial: &PlantState,
+    episode_seed: u64,
     keep: bool,
 ) -> (Flight, Vec<Sample>) {
     let mut env = Env::new(spec);
-    env.reset(*initial);
+    env.reset_seeded(*initial, episode_seed);
     let mut history = Vec::new();
     loop {
         let state = *env.state();
         let before = (env.intervals(), env.altitude_m(), env.cost());
         let t = env
-            .step_command(controller.command(&state))
+            .step_command(controller.command(&env.observed_state()))
             .expect("the episode runs until it ends");
         if keep {
             history.push(Sample {
@@ -172,7 +173,18 @@ fn fly(
 
 /// The protocol's metrics and return for `controller` from `initial`.
 pub fn fly_one(spec: &EnvSpec, controller: &dyn Controller, initial: &PlantState) -> Flight {
-    fly(spec, controller, initial, false).0
+    fly(spec, controller, initial, 0, false).0
+}
+
+/// `fly_one` on the plant (gusts, sensor noise) of episode seed `episode_seed`: the
+/// same as seed 0 for a spec without robustness tables.
+pub fn fly_seeded(
+    spec: &EnvSpec,
+    controller: &dyn Controller,
+    initial: &PlantState,
+    episode_seed: u64,
+) -> Flight {
+    fly(spec, controller, initial, episode_seed, false).0
 }
 
 /// The protocol's metrics for `controller` from `initial`.
@@ -186,7 +198,7 @@ pub fn simulate(
     controller: &dyn Controller,
     initial: &PlantState,
 ) -> (Metrics, Vec<Sample>) {
-    let (flight, history) = fly(spec, controller, initial, true);
+    let (flight, history) = fly(spec, controller, initial, 0, true);
     (flight.metrics, history)
 }
 

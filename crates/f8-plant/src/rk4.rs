@@ -8,7 +8,7 @@
 
 use crate::cost::cost_rate;
 use crate::elevator::Lag;
-use crate::model::{Model, AIRSPEED_M_S};
+use crate::model::{Coefficients, Model, AIRSPEED_M_S};
 
 /// `[alpha, theta, pitch_rate, elevator]`.
 pub(crate) type Z = [f64; 4];
@@ -22,10 +22,51 @@ pub(crate) struct Substep {
     pub altitude_m: f64,
 }
 
+/// The aircraft's equations of motion `(alpha_dot, theta_dot, q_dot)` at `z`.
+pub(crate) trait Dynamics: Copy {
+    fn derivative(&self, z: &Z) -> (f64, f64, f64);
+}
+
+/// The published model, its coefficients literals (`FULL`: the terms in u).
+#[derive(Clone, Copy)]
+pub(crate) struct Nominal<const FULL: bool>;
+
+impl<const FULL: bool> Dynamics for Nominal<FULL> {
+    #[inline(always)]
+    fn derivative(&self, z: &Z) -> (f64, f64, f64) {
+        let model = if FULL { Model::Full } else { Model::Affine };
+        model.derivative_scalar(z[0], z[1], z[2], z[3])
+    }
+}
+
+/// A drawn plant in its air: perturbed coefficients; the aerodynamic terms see the
+/// angle of attack plus the gust's `w_g / V` and the deflection scaled by the
+/// elevator's effectiveness.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Disturbed {
+    pub model: Model,
+    pub coefficients: Coefficients,
+    pub gust_rad: f64,
+    pub effectiveness: f64,
+}
+
+impl Dynamics for Disturbed {
+    #[inline(always)]
+    fn derivative(&self, z: &Z) -> (f64, f64, f64) {
+        self.model.derivative_with(
+            &self.coefficients,
+            z[0] + self.gust_rad,
+            z[1],
+            z[2],
+            self.effectiveness * z[3],
+        )
+    }
+}
+
 /// `zdot`; without the lag the elevator is held (its rate is not even formed).
 #[inline(always)]
-fn ode<const LAG: bool>(model: Model, lag: Lag, z: &Z, c: f64) -> Z {
-    let (a, t, q) = model.derivative_scalar(z[0], z[1], z[2], z[3]);
+fn ode<D: Dynamics, const LAG: bool>(dynamics: D, lag: Lag, z: &Z, c: f64) -> Z {
+    let (a, t, q) = dynamics.derivative(z);
     let e = if LAG { lag.rate(z[3], c) } else { 0.0 };
     [a, t, q, e]
 }
@@ -62,17 +103,28 @@ pub(crate) fn substep<const FULL: bool, const LAG: bool, const QUAD: bool>(
     c: f64,
     h: f64,
 ) -> Substep {
-    let model = if FULL { Model::Full } else { Model::Affine };
+    substep_with::<Nominal<FULL>, LAG, QUAD>(Nominal::<FULL>, lag, z, c, h)
+}
+
+/// `substep` for any dynamics.
+#[inline(always)]
+pub(crate) fn substep_with<D: Dynamics, const LAG: bool, const QUAD: bool>(
+    model: D,
+    lag: Lag,
+    z: Z,
+    c: f64,
+    h: f64,
+) -> Substep {
     let half = 0.5 * h;
     let w = h / 6.0;
     let y1 = z;
-    let k1 = ode::<LAG>(model, lag, &y1, c);
+    let k1 = ode::<D, LAG>(model, lag, &y1, c);
     let y2 = axpy::<LAG>(&z, &k1, half);
-    let k2 = ode::<LAG>(model, lag, &y2, c);
+    let k2 = ode::<D, LAG>(model, lag, &y2, c);
     let y3 = axpy::<LAG>(&z, &k2, half);
-    let k3 = ode::<LAG>(model, lag, &y3, c);
+    let k3 = ode::<D, LAG>(model, lag, &y3, c);
     let y4 = axpy::<LAG>(&z, &k3, h);
-    let k4 = ode::<LAG>(model, lag, &y4, c);
+    let k4 = ode::<D, LAG>(model, lag, &y4, c);
     let next = [
         combine(z[0], k1[0], k2[0], k3[0], k4[0], w),
         combine(z[1], k1[1], k2[1], k3[1], k4[1], w),

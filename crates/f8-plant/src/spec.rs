@@ -15,10 +15,16 @@ use crate::plant::{Plant, PlantState};
 
 mod error;
 pub mod limits;
+pub mod robust;
 pub use error::{cut, Interval, SpecError, QUOTE_MAX_CHARS};
+pub use robust::{Drawn, Fault, FaultKind, Sensor, Turbulence, Uncertainty};
+
+/// The optional robustness tables: absent from a spec (and from its serialised form)
+/// unless given.
+pub const ROBUST_TABLES: [&str; 4] = ["uncertainty", "turbulence", "sensor", "fault"];
 
 /// The specs shipped with the crate (and so inside the Python wheel).
-pub const BUILTIN_SPEC_SOURCES: [(&str, &str); 3] = [
+pub const BUILTIN_SPEC_SOURCES: [(&str, &str); 5] = [
     ("F8Stall-v0", include_str!("../../../envs/F8Stall-v0.toml")),
     (
         "F8StallFull-v0",
@@ -27,6 +33,14 @@ pub const BUILTIN_SPEC_SOURCES: [(&str, &str); 3] = [
     (
         "F8StallLag-v0",
         include_str!("../../../envs/F8StallLag-v0.toml"),
+    ),
+    (
+        "F8StallRobust-v0",
+        include_str!("../../../envs/F8StallRobust-v0.toml"),
+    ),
+    (
+        "F8StallFault-v0",
+        include_str!("../../../envs/F8StallFault-v0.toml"),
     ),
 ];
 
@@ -193,6 +207,18 @@ pub struct EnvSpec {
     pub recovery: Recovery,
     #[serde(default)]
     pub reward: Reward,
+    /// The model's coefficients drawn per episode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<Uncertainty>,
+    /// Vertical gusts in the angle of attack the aerodynamics see.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turbulence: Option<Turbulence>,
+    /// What the agent measures (the rules score the true state).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor: Option<Sensor>,
+    /// The elevator failing from a time on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault: Option<Fault>,
 }
 
 impl Default for EnvSpec {
@@ -291,17 +317,25 @@ impl EnvSpec {
             });
         };
         let base = serde_json::to_value(self).expect("a spec always serialises");
-        let known: Vec<String> = base
+        let mut known: Vec<String> = base
             .as_object()
             .expect("a spec is an object")
             .keys()
             .cloned()
             .collect();
+        for table in ROBUST_TABLES {
+            if !known.iter().any(|k| k == table) {
+                known.push(table.to_owned());
+            }
+        }
         let apply = |spec: &mut serde_json::Value, key: &str, value: &serde_json::Value| {
-            let slot = &mut spec[key];
+            let object = spec.as_object_mut().expect("a spec is an object");
+            let slot = object
+                .entry(key.to_owned())
+                .or_insert(serde_json::Value::Null);
             match (slot, value) {
                 (serde_json::Value::Object(table), serde_json::Value::Object(part))
-                    if key != "actuator" =>
+                    if key != "actuator" && key != "fault" =>
                 {
                     for (k, v) in part {
                         table.insert(k.clone(), v.clone());
@@ -448,7 +482,28 @@ impl EnvSpec {
             self.recovery.band_deg,
             limits::RECOVERY_DEG,
         )?;
+        if let Some(u) = &self.uncertainty {
+            u.validate()?;
+        }
+        if let Some(t) = &self.turbulence {
+            t.validate()?;
+        }
+        if let Some(s) = &self.sensor {
+            s.validate()?;
+        }
+        if let Some(f) = &self.fault {
+            f.validate(self.elevator().has_lag())?;
+        }
         Ok(())
+    }
+
+    /// Some robustness table is given: each episode then draws its plant (and its
+    /// gusts and sensor noise) from an episode seed.
+    pub fn is_stochastic(&self) -> bool {
+        self.uncertainty.is_some()
+            || self.turbulence.is_some()
+            || self.sensor.is_some()
+            || self.fault.is_some()
     }
 
     pub fn elevator(&self) -> Elevator {

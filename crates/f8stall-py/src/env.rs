@@ -82,17 +82,19 @@ impl EnvCore {
     }
 
     /// Start an episode at `state` (see `plant_state`), truncating after `max_steps`
-    /// steps too (None: at the horizon only); returns the observation.
-    #[pyo3(signature = (state, max_steps = None))]
+    /// steps too (None: at the horizon only), on the plant of `episode_seed` (a spec
+    /// with robustness tables; 0 when None); returns the observation.
+    #[pyo3(signature = (state, max_steps = None, episode_seed = None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         state: Vec<f64>,
         max_steps: Option<usize>,
+        episode_seed: Option<u64>,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let s = plant_state(self.env.spec(), &state)?;
         self.env.set_max_steps(max_steps).map_err(env_error)?;
-        self.env.reset(s);
+        self.env.reset_seeded(s, episode_seed.unwrap_or(0));
         self.trace.clear();
         self.trace.push(&self.env);
         Ok(self.obs(py))
@@ -124,6 +126,20 @@ impl EnvCore {
     #[getter]
     fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         PyArray1::from_slice(py, self.env.state().as_slice())
+    }
+
+    /// The plant the episode drew (`{seed, coefficients, fault}`) as JSON; None for a
+    /// spec without robustness tables or before a reset.
+    fn plant_json(&self) -> Option<String> {
+        self.env
+            .plant_draw()
+            .map(|d| serde_json::to_string(d).expect("a draw always serialises"))
+    }
+
+    /// The state as the agent measures it (the plant state without sensors).
+    #[getter]
+    fn observed_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.env.observed_state().as_slice())
     }
 
     /// The protocol metrics of the episode so far (RuntimeError before a reset).

@@ -199,3 +199,69 @@ pub fn envelope<'py>(
     d.set_item("criterion", e.criterion.name())?;
     Ok(d)
 }
+
+/// The recovery envelope on the plant of each of `seeds` (see
+/// `f8_plant::robust::envelope`): `{plants: [{seed, alpha0_deg, first_failure_deg,
+/// islands_deg}], median_deg, p5_deg, alpha0_deg, recovery_probability, criterion}`.
+#[pyfunction]
+#[pyo3(signature = (spec, policy, seeds, max_alpha0_deg = 45.0, scan_step_deg = 0.25, resolution_deg = 0.01, criterion = "practical"))]
+#[allow(clippy::too_many_arguments)]
+pub fn robust_envelope<'py>(
+    py: Python<'py>,
+    spec: &Spec,
+    policy: &Bound<'py, PyAny>,
+    seeds: Vec<u64>,
+    max_alpha0_deg: f64,
+    scan_step_deg: f64,
+    resolution_deg: f64,
+    criterion: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let options = EnvelopeOptions {
+        max_alpha0_deg,
+        scan_step_deg,
+        resolution_deg,
+        criterion: Criterion::from_name(criterion).map_err(envelope_error)?,
+    };
+    options.validate(&spec.inner).map_err(envelope_error)?;
+    let s = &spec.inner;
+    let r = if let Ok(c) = policy.cast::<NativeController>() {
+        let c = c.get().clone();
+        py.detach(|| {
+            f8_plant::robust::envelope::robust_envelope_of(
+                s,
+                &mut ControllerPolicy(c.controller()),
+                &seeds,
+                &options,
+            )
+        })
+        .map_err(never)?
+    } else {
+        f8_plant::robust::envelope::robust_envelope_of(
+            s,
+            &mut PyPolicy::new(policy.clone())?,
+            &seeds,
+            &options,
+        )
+        .map_err(fly_error)?
+    };
+    let plants = PyList::empty(py);
+    for p in &r.plants {
+        let d = PyDict::new(py);
+        d.set_item("seed", p.seed)?;
+        d.set_item("alpha0_deg", p.envelope.alpha0_deg)?;
+        d.set_item("first_failure_deg", p.envelope.first_failure_deg)?;
+        d.set_item("islands_deg", p.envelope.islands_deg.clone())?;
+        plants.append(d)?;
+    }
+    let d = PyDict::new(py);
+    d.set_item("criterion", options.criterion.name())?;
+    d.set_item("median_deg", r.median_deg)?;
+    d.set_item("p5_deg", r.p5_deg)?;
+    d.set_item("plants", plants)?;
+    d.set_item("alpha0_deg", PyArray1::from_vec(py, r.alpha0_deg))?;
+    d.set_item(
+        "recovery_probability",
+        PyArray1::from_vec(py, r.recovery_probability),
+    )?;
+    Ok(d)
+}

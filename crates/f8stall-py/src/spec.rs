@@ -121,6 +121,11 @@ impl Spec {
     fn state_dim(&self) -> usize {
         self.inner.plant().state_dim()
     }
+    /// Some robustness table is given: each episode draws its plant from a seed.
+    #[getter]
+    fn stochastic(&self) -> bool {
+        self.inner.is_stochastic()
+    }
     #[getter]
     fn has_lag(&self) -> bool {
         self.inner.elevator().has_lag()

@@ -4,7 +4,7 @@
 
 use f8_plant::env::{Autoreset, Ending, StepViews, VectorEnv};
 use f8_plant::PlantState;
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray3};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -126,11 +126,14 @@ impl VectorCore {
     }
 
     /// Append initial states to the queues: `states[r]` (shape `(k, 3)` or `(k, 4)`,
-    /// validated as `reset` states are) to sub-env `indices[r]`'s.
+    /// validated as `reset` states are) to sub-env `indices[r]`'s, with the episode
+    /// seeds `seeds[r]` (shape `(k,)` each; 0 when None).
+    #[pyo3(signature = (indices, states, seeds = None))]
     fn push_initial_states(
         &mut self,
         indices: Vec<usize>,
         states: PyReadonlyArray3<'_, f64>,
+        seeds: Option<PyReadonlyArray2<'_, u64>>,
     ) -> PyResult<()> {
         let s = states.as_array();
         if s.shape()[0] != indices.len() {
@@ -139,6 +142,16 @@ impl VectorCore {
                 indices.len(),
                 s.shape()[0]
             )));
+        }
+        let seeds = seeds.map(|a| a.as_array().to_owned());
+        if let Some(a) = &seeds {
+            if a.shape() != [s.shape()[0], s.shape()[1]] {
+                return Err(PyValueError::new_err(format!(
+                    "seeds of shape {:?} for states of shape {:?}: one per state",
+                    a.shape(),
+                    s.shape()
+                )));
+            }
         }
         let spec = &self.env.rules().spec;
         let mut parsed: Vec<(usize, Vec<PlantState>)> = Vec::with_capacity(indices.len());
@@ -152,8 +165,14 @@ impl VectorCore {
                 .collect::<PyResult<Vec<_>>>()?;
             parsed.push((i, block));
         }
-        for (i, block) in parsed {
-            self.env.push_initial_states(i, &block).map_err(env_error)?;
+        for (r, (i, block)) in parsed.into_iter().enumerate() {
+            let row: Vec<u64> = seeds
+                .as_ref()
+                .map(|a| a.row(r).to_vec())
+                .unwrap_or_default();
+            self.env
+                .push_initial_draws(i, &block, &row)
+                .map_err(env_error)?;
         }
         Ok(())
     }
@@ -180,6 +199,16 @@ impl VectorCore {
             .map(|v| plant_state(&self.env.rules().spec, &v))
             .transpose()?;
         self.env.reset_env(i, s).map_err(env_error)
+    }
+
+    /// The plant sub-env `i` drew (`{seed, coefficients, fault}`) as JSON; None for a
+    /// spec without robustness tables.
+    fn plant_json(&self, i: usize) -> PyResult<Option<String>> {
+        Ok(self
+            .env
+            .plant_draw(i)
+            .map_err(env_error)?
+            .map(|d| serde_json::to_string(&d).expect("a draw always serialises")))
     }
 
     /// The observations of every sub-env, (N, obs_dim) float32.

@@ -10,6 +10,7 @@ use crate::env::tally::{one_if, Tallies, Tally};
 use crate::env::vector::Ending;
 use crate::isa::avx2_dispatched;
 use crate::plant::PlantState;
+use crate::robust::World;
 
 /// What a chunk steps with: actions (a fraction of the limit, converted by the chunk's
 /// own thread) or commands (rad).
@@ -49,8 +50,11 @@ pub(crate) struct Chunk {
     pub(crate) ended: Vec<bool>,
     /// Never reset yet.
     pub(crate) fresh: Vec<bool>,
-    pub(crate) queues: Vec<VecDeque<PlantState>>,
+    /// Initial states with their episode seeds.
+    pub(crate) queues: Vec<VecDeque<(PlantState, u64)>>,
     pub(crate) empty_queues: usize,
+    /// Each sub-env's drawn plant, air and sensors: empty without robustness tables.
+    pub(crate) worlds: Vec<World>,
 }
 
 /// One chunk's share of a step's outputs.
@@ -123,6 +127,10 @@ impl Chunk {
             fresh: vec![true; m],
             queues: vec![VecDeque::new(); m],
             empty_queues: m,
+            worlds: match &rules.robust {
+                Some(r) => vec![World::new(r, 0, &zero); m],
+                None => Vec::new(),
+            },
         }
     }
 
@@ -130,7 +138,10 @@ impl Chunk {
         self.decisions.len()
     }
 
-    pub(crate) fn reset_to(&mut self, rules: &Rules, j: usize, state: &PlantState) {
+    pub(crate) fn reset_to(&mut self, rules: &Rules, j: usize, state: &PlantState, seed: u64) {
+        if let Some(r) = &rules.robust {
+            self.worlds[j] = World::new(r, seed, state);
+        }
         self.batch.set(j, state);
         self.tallies.set(j, &rules.tally.start(&flat(state)));
         self.decisions[j] = 0.0;
@@ -142,21 +153,49 @@ impl Chunk {
     /// Reset sub-env `j` to the next state of its queue (the caller checked it is
     /// not empty); true when that emptied the queue.
     pub(crate) fn reset_from_queue(&mut self, rules: &Rules, j: usize) -> bool {
-        let state = self.queues[j]
+        let (state, seed) = self.queues[j]
             .pop_front()
             .expect("the step checked the queues");
-        self.reset_to(rules, j, &state);
+        self.reset_to(rules, j, &state, seed);
         let emptied = self.queues[j].is_empty();
         self.empty_queues += emptied as usize;
         emptied
     }
 
-    pub(crate) fn push(&mut self, j: usize, states: &[PlantState]) {
+    pub(crate) fn push(&mut self, j: usize, states: &[PlantState], seeds: &[u64]) {
         if states.is_empty() {
             return;
         }
         self.empty_queues -= self.queues[j].is_empty() as usize;
-        self.queues[j].extend(states.iter().copied());
+        let seed = |k: usize| seeds.get(k).copied().unwrap_or(0);
+        self.queues[j].extend(states.iter().enumerate().map(|(k, s)| (*s, seed(k))));
+    }
+
+    /// What sub-env `j` shows: its measured state with sensors, else its state.
+    pub(crate) fn observed(&self, j: usize) -> PlantState {
+        let s = self.batch.get(j);
+        match self.worlds.get(j) {
+            Some(w) => w.observed(&s),
+            None => s,
+        }
+    }
+
+    /// One control interval of the drawn plants still flying, each through its own
+    /// `World` (the single env's arithmetic); the tail's command written back, since a
+    /// stuck elevator overrides it.
+    fn step_worlds(&mut self, rules: &Rules) {
+        let robust = rules.robust.as_ref().expect("a chunk with worlds");
+        for j in 0..self.len() {
+            if self.flying[j] == 0.0 {
+                continue;
+            }
+            let s = self.batch.get(j);
+            let (out, command) = self.worlds[j].interval(robust, &s, self.commands[j]);
+            self.batch.set(j, &out.state);
+            self.quad.cost[j] = out.cost;
+            self.quad.altitude_change_m[j] = out.altitude_change_m;
+            self.commands[j] = command;
+        }
     }
 
     pub(crate) fn clear_queue(&mut self, j: usize) {
@@ -353,8 +392,12 @@ impl Chunk {
         };
         for r in 0..rules.action_repeat {
             self.start_alpha.copy_from_slice(&self.batch.alpha);
-            self.batch
-                .step_with_quadratures(&self.commands, &mut self.quad);
+            if self.worlds.is_empty() {
+                self.batch
+                    .step_with_quadratures(&self.commands, &mut self.quad);
+            } else {
+                self.step_worlds(rules);
+            }
             // Every sub-env flies through the first interval when none is idle.
             self.tally_interval(rules, idle == 0 && r == 0, r == 0, out.reward);
             if r + 1 == rules.action_repeat {
@@ -374,6 +417,19 @@ impl Chunk {
             self.batch.set(*j, state);
         }
         self.finish_step(rules, idle == 0, max_decisions as f64, &mut out);
+        if let Some(robust) = &rules.robust {
+            if robust.sensor.is_some() {
+                // A new measurement for each sub-env that stepped, as the single env
+                // takes one after each of its steps.
+                for j in 0..m {
+                    if out.stepped[j] {
+                        self.worlds[j].measure(robust);
+                        let seen = flat(&self.observed(j));
+                        rules.observe(&seen, &mut out.obs[j * d..(j + 1) * d]);
+                    }
+                }
+            }
+        }
         let ends = out
             .terminated
             .iter()
@@ -399,7 +455,7 @@ impl Chunk {
                     if self.reset_from_queue(rules, j) {
                         result.hungry.push(offset + j);
                     }
-                    rules.observe(&flat(&self.batch.get(j)), &mut out.obs[j * d..(j + 1) * d]);
+                    rules.observe(&flat(&self.observed(j)), &mut out.obs[j * d..(j + 1) * d]);
                 } else {
                     self.ended[j] = true;
                 }
@@ -413,7 +469,7 @@ impl Chunk {
                 if self.reset_from_queue(rules, j) {
                     result.hungry.push(offset + j);
                 }
-                rules.observe(&flat(&self.batch.get(j)), &mut out.obs[j * d..(j + 1) * d]);
+                rules.observe(&flat(&self.observed(j)), &mut out.obs[j * d..(j + 1) * d]);
             }
         }
         result.hungry.sort_unstable();

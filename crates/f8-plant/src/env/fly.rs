@@ -19,7 +19,8 @@ pub const FLIGHT_BLOCK: usize = 4096;
 /// What a batch policy sees at each step.
 #[derive(Debug, Clone, Copy)]
 pub struct PolicyInput<'a> {
-    /// The plant states `[alpha, theta, q, elevator]` (f64).
+    /// The plant states `[alpha, theta, q, elevator]` (f64) as the agent measures
+    /// them (the true ones without a `[sensor]` table).
     pub states: &'a [PlantState],
     /// The observations the env shows, `states.len()` rows of `obs_dim` (f32).
     pub observations: &'a [f32],
@@ -80,15 +81,29 @@ impl<E> From<EnvError> for FlyError<E> {
     }
 }
 
-/// Fly `policy` from each of `initial` (checked states) over the spec's horizon.
+/// Fly `policy` from each of `initial` (checked states) over the spec's horizon
+/// (with robustness tables, each on the plant of episode seed 0).
 pub fn fly_batch<P: BatchPolicy>(
     spec: &EnvSpec,
     initial: &[PlantState],
     policy: &mut P,
 ) -> Result<Vec<Flight>, FlyError<P::Error>> {
+    fly_batch_seeded(spec, initial, &[], policy)
+}
+
+/// `fly_batch`, flight k on the plant (gusts, sensor noise) of episode seed
+/// `seeds[k]` (0 where `seeds` is shorter).
+pub fn fly_batch_seeded<P: BatchPolicy>(
+    spec: &EnvSpec,
+    initial: &[PlantState],
+    seeds: &[u64],
+    policy: &mut P,
+) -> Result<Vec<Flight>, FlyError<P::Error>> {
     let mut flights = Vec::with_capacity(initial.len());
-    for block in initial.chunks(FLIGHT_BLOCK) {
-        flights.extend(fly_block(spec, block, policy)?);
+    for (b, block) in initial.chunks(FLIGHT_BLOCK).enumerate() {
+        let from = (b * FLIGHT_BLOCK).min(seeds.len());
+        let to = (from + block.len()).min(seeds.len());
+        flights.extend(fly_block(spec, block, &seeds[from..to], policy)?);
     }
     Ok(flights)
 }
@@ -96,6 +111,7 @@ pub fn fly_batch<P: BatchPolicy>(
 fn fly_block<P: BatchPolicy>(
     spec: &EnvSpec,
     initial: &[PlantState],
+    seeds: &[u64],
     policy: &mut P,
 ) -> Result<Vec<Flight>, FlyError<P::Error>> {
     let n = initial.len();
@@ -104,7 +120,7 @@ fn fly_block<P: BatchPolicy>(
     }
     let mut env = VectorEnv::new(spec, n, None, Autoreset::Disabled)?;
     for (i, s) in initial.iter().enumerate() {
-        env.reset_env(i, Some(*s))?;
+        env.reset_env_seeded(i, *s, seeds.get(i).copied().unwrap_or(0))?;
     }
     let d = env.rules().obs_dim;
     let mut states = Vec::with_capacity(n);
@@ -115,7 +131,7 @@ fn fly_block<P: BatchPolicy>(
     let mut outcome: Vec<Option<Flight>> = vec![None; n];
     let mut left = n;
     while left > 0 {
-        env.states_into(&mut states);
+        env.observed_states_into(&mut states);
         let input = PolicyInput {
             states: &states,
             observations: &observations,

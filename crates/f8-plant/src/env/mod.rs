@@ -22,7 +22,9 @@ pub mod tally;
 pub mod vector;
 
 pub use error::{EnvError, StateError, MAX_ENVS};
-pub use fly::{fly_batch, BatchPolicy, ControllerPolicy, Flight, FlyError, PolicyInput};
+pub use fly::{
+    fly_batch, fly_batch_seeded, BatchPolicy, ControllerPolicy, Flight, FlyError, PolicyInput,
+};
 pub use rules::{Autoreset, Rules};
 pub use single::{Env, Transition};
 pub use state::initial_state;

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::tally::TallyRules;
 use crate::plant::{Plant, PlantState};
+use crate::robust::RobustRules;
 use crate::spec::EnvSpec;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +28,9 @@ pub struct Rules {
     pub horizon_intervals: usize,
     /// The reward variant's L1 weight times `dt_s` (0 for the paper's reward).
     pub l1_per_interval: f64,
+    /// The robustness tables (`None`: the nominal plant, stepped by the nominal
+    /// kernels; decided here once, not per step).
+    pub robust: Option<RobustRules>,
 }
 
 impl Rules {
@@ -47,6 +51,7 @@ impl Rules {
             action_repeat: spec.action_repeat as usize,
             horizon_intervals: spec.max_episode_steps(),
             l1_per_interval: spec.reward.l1_weight * spec.dt_s,
+            robust: RobustRules::new(spec),
         }
     }
 

@@ -9,6 +9,7 @@ use crate::env::rules::{flat, Rules};
 use crate::env::tally::Tally;
 use crate::plant::PlantState;
 use crate::protocol::{Metrics, Recorder};
+use crate::robust::{PlantDraw, World};
 use crate::spec::EnvSpec;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -40,7 +41,7 @@ pub struct Env {
 }
 
 /// Where the episode is, besides the recorder's sums.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Episode {
     state: PlantState,
@@ -49,6 +50,9 @@ struct Episode {
     phase: Phase,
     elevator_rad: f64,
     episode_return: f64,
+    /// The drawn plant, its air and sensors (a spec with robustness tables only).
+    #[serde(default)]
+    world: Option<World>,
 }
 
 /// What an `Env` is, as data: the rules (the recorder's too) follow from the spec.
@@ -76,6 +80,18 @@ impl TryFrom<Snapshot> for Env {
             return Err(format!(
                 "{flown} intervals flown, max_steps {:?}: not an episode of {}",
                 s.episode.max_decisions, s.spec.id
+            ));
+        }
+        let started = s.episode.phase != Phase::Unstarted;
+        if started && rules.robust.is_some() != s.episode.world.is_some() {
+            return Err(format!(
+                "an episode of {} {} a drawn plant",
+                s.spec.id,
+                if rules.robust.is_some() {
+                    "without"
+                } else {
+                    "with"
+                }
             ));
         }
         Ok(Env {
@@ -110,6 +126,7 @@ impl Env {
                 phase: Phase::Unstarted,
                 elevator_rad: 0.0,
                 episode_return: 0.0,
+                world: None,
             },
         }
     }
@@ -136,8 +153,20 @@ impl Env {
         self.episode.max_decisions
     }
 
-    /// Start an episode at `state` (checked by `env::initial_state`).
+    /// Start an episode at `state` (checked by `env::initial_state`); with
+    /// robustness tables, the plant of episode seed 0.
     pub fn reset(&mut self, state: PlantState) {
+        self.reset_seeded(state, 0);
+    }
+
+    /// Start an episode at `state`; with robustness tables its plant, gusts and
+    /// sensor noise are those of `episode_seed` (ignored without them).
+    pub fn reset_seeded(&mut self, state: PlantState, episode_seed: u64) {
+        self.episode.world = self
+            .rules
+            .robust
+            .as_ref()
+            .map(|r| World::new(r, episode_seed, &state));
         self.episode.state = state;
         self.recorder = Recorder::with_rules(self.rules.tally, &state);
         self.episode.decisions = 0;
@@ -169,7 +198,12 @@ impl Env {
             .min(r.horizon_intervals - self.recorder.steps());
         let (mut reward, mut diverged) = (0.0, false);
         for k in 0..repeat {
-            let out = r.plant.step(&self.episode.state, command_rad);
+            let (out, command_rad) = match (self.episode.world.as_mut(), r.robust.as_ref()) {
+                (Some(world), Some(robust)) => {
+                    world.interval(robust, &self.episode.state, command_rad)
+                }
+                _ => (r.plant.step(&self.episode.state, command_rad), command_rad),
+            };
             let end = flat(&out.state);
             self.episode.elevator_rad = r.applied(command_rad, end[3]);
             diverged = r.diverged(&end);
@@ -185,6 +219,9 @@ impl Env {
             if diverged {
                 break;
             }
+        }
+        if let (Some(world), Some(robust)) = (self.episode.world.as_mut(), r.robust.as_ref()) {
+            world.measure(robust);
         }
         self.episode.decisions += 1;
         self.episode.episode_return += reward;
@@ -211,8 +248,24 @@ impl Env {
         &self.episode.state
     }
 
+    /// What the agent sees (the measured state with sensor noise, else the state),
+    /// as the observation.
     pub fn observe(&self, obs: &mut [f32]) {
-        self.rules.observe(&flat(&self.episode.state), obs);
+        self.rules.observe(&flat(&self.observed_state()), obs);
+    }
+
+    /// The state as the agent measures it: the plant state without a `[sensor]`
+    /// table. Reward, metrics and termination use `state()`.
+    pub fn observed_state(&self) -> PlantState {
+        match &self.episode.world {
+            Some(w) => w.observed(&self.episode.state),
+            None => self.episode.state,
+        }
+    }
+
+    /// The plant this episode drew (a spec with robustness tables, after a reset).
+    pub fn plant_draw(&self) -> Option<&PlantDraw> {
+        self.episode.world.as_ref().map(|w| &w.draw)
     }
 
     pub fn started(&self) -> bool {

@@ -156,10 +156,23 @@ impl VectorEnv {
         Ok((i / self.chunk_len, i % self.chunk_len))
     }
 
-    /// Append initial states to sub-env `i`'s queue.
+    /// Append initial states to sub-env `i`'s queue (episode seed 0 each).
     pub fn push_initial_states(&mut self, i: usize, states: &[PlantState]) -> Result<(), EnvError> {
         let (k, j) = self.locate(i)?;
-        self.chunks[k].push(j, states);
+        self.chunks[k].push(j, states, &[]);
+        Ok(())
+    }
+
+    /// Append initial states with their episode seeds (see `Env::reset_seeded`) to
+    /// sub-env `i`'s queue; a missing seed is 0.
+    pub fn push_initial_draws(
+        &mut self,
+        i: usize,
+        states: &[PlantState],
+        seeds: &[u64],
+    ) -> Result<(), EnvError> {
+        let (k, j) = self.locate(i)?;
+        self.chunks[k].push(j, states, seeds);
         Ok(())
     }
 
@@ -176,11 +189,21 @@ impl VectorEnv {
     }
 
     /// Reset sub-env `i` now: to `state`, or to the next of its queue when `None`.
+    /// With robustness tables a given state still takes the next entry's episode
+    /// seed, as the single env draws one at every reset.
     pub fn reset_env(&mut self, i: usize, state: Option<PlantState>) -> Result<(), EnvError> {
         let (k, j) = self.locate(i)?;
         let chunk = &mut self.chunks[k];
         match state {
-            Some(s) => chunk.reset_to(&self.rules, j, &s),
+            Some(s) if self.rules.robust.is_some() => {
+                if chunk.queues[j].is_empty() {
+                    return Err(EnvError::NoInitialState { index: i });
+                }
+                chunk.reset_from_queue(&self.rules, j);
+                let seed = chunk.worlds[j].draw.seed;
+                chunk.reset_to(&self.rules, j, &s, seed);
+            }
+            Some(s) => chunk.reset_to(&self.rules, j, &s, 0),
             None => {
                 if chunk.queues[j].is_empty() {
                     return Err(EnvError::NoInitialState { index: i });
@@ -189,6 +212,24 @@ impl VectorEnv {
             }
         }
         Ok(())
+    }
+
+    /// Reset sub-env `i` now to `state` on the plant of `episode_seed`.
+    pub fn reset_env_seeded(
+        &mut self,
+        i: usize,
+        state: PlantState,
+        episode_seed: u64,
+    ) -> Result<(), EnvError> {
+        let (k, j) = self.locate(i)?;
+        self.chunks[k].reset_to(&self.rules, j, &state, episode_seed);
+        Ok(())
+    }
+
+    /// The plant sub-env `i` drew (a spec with robustness tables).
+    pub fn plant_draw(&self, i: usize) -> Result<Option<crate::robust::PlantDraw>, EnvError> {
+        let (k, j) = self.locate(i)?;
+        Ok(self.chunks[k].worlds.get(j).map(|w| w.draw))
     }
 
     pub fn state(&self, i: usize) -> Result<PlantState, EnvError> {
@@ -215,12 +256,26 @@ impl VectorEnv {
             .flat_map(|c| (0..c.len()).map(move |j| c.batch.get(j)))
     }
 
+    /// What every sub-env shows: measured states with sensors, else the states.
+    fn observed_iter(&self) -> impl Iterator<Item = PlantState> + '_ {
+        self.chunks
+            .iter()
+            .flat_map(|c| (0..c.len()).map(move |j| c.observed(j)))
+    }
+
+    /// The states as the agents measure them into `out` (the plant states without a
+    /// `[sensor]` table).
+    pub fn observed_states_into(&self, out: &mut Vec<PlantState>) {
+        out.clear();
+        out.extend(self.observed_iter());
+    }
+
     /// The observations of every sub-env, `(N, obs_dim)`.
     pub fn observations(&self) -> Array2<f32> {
         let d = self.rules.obs_dim;
         let mut obs = Array2::<f32>::zeros((self.n, d));
         let flat_obs = obs.as_slice_mut().expect("a new array is contiguous");
-        for (i, s) in self.states_iter().enumerate() {
+        for (i, s) in self.observed_iter().enumerate() {
             self.rules
                 .observe(&flat(&s), &mut flat_obs[i * d..(i + 1) * d]);
         }

@@ -201,6 +201,14 @@ pub enum SpecError {
     )]
     LagTooFast { tau_s: f64, step_s: f64 },
 
+    /// A robustness table's key that does not fit the rest of the spec.
+    #[error("{key} = {value}: {detail}")]
+    Conflict {
+        key: &'static str,
+        value: String,
+        detail: &'static str,
+    },
+
     /// Overrides that are not JSON. `near_key` is the key the parser had reached.
     #[error("{}", malformed_overrides(.near_key.as_deref(), .token.as_deref(), .detail))]
     MalformedOverrides {
@@ -262,7 +270,8 @@ impl SpecError {
             SpecError::EmptyId { .. } => Some("id"),
             SpecError::OutOfRange { key, .. }
             | SpecError::BadRange { key, .. }
-            | SpecError::ReachesDivergence { key, .. } => Some(key),
+            | SpecError::ReachesDivergence { key, .. }
+            | SpecError::Conflict { key, .. } => Some(key),
             SpecError::HorizonTooShort { .. } | SpecError::TooManySteps { .. } => Some("horizon_s"),
             SpecError::LagTooFast { .. } => Some("actuator.tau_s"),
             SpecError::MalformedOverrides { near_key, .. } => near_key.as_deref(),

@@ -68,3 +68,35 @@ pub const DIVERGENCE_PITCH_RATE_DEG_S: Interval = Interval::above(0.0, 3600.0);
 /// the quadratic cost's 1.5e-4: the variant already outweighs the paper's cost by far,
 /// and more only drowns it.
 pub const REWARD_L1_WEIGHT: Interval = Interval::closed(0.0, 100.0);
+
+/// `uncertainty.*`: the fraction each coefficient may move. At 0.5 a coefficient is
+/// anywhere from half to one and a half times its value, past any wind-tunnel or
+/// flight-test uncertainty of a fitted model; at 1 a coefficient could vanish or
+/// double, and the aircraft is no longer the F-8.
+pub const UNCERTAINTY_FRACTION: Interval = Interval::closed(0.0, 0.5);
+
+/// `turbulence.sigma_w_m_s` and `|turbulence.gust_amplitude_m_s|`: 30 m/s is past
+/// the severe turbulence (10^-5 probability of exceedance) of MIL-F-8785C at any
+/// altitude (about 6 m/s at 30,000 ft), and 7 deg of angle of attack at 257.7 m/s.
+pub const GUST_SPEED_M_S: Interval = Interval::closed(0.0, 30.0);
+
+/// `turbulence.scale_length_m` and `turbulence.gust_length_m`: from a metre (shorter
+/// than the airframe) to 100 km (a correlation time of minutes).
+pub const GUST_LENGTH_M: Interval = Interval::closed(1.0, 1e5);
+
+/// `turbulence.gust_start_s` and `fault.time_s`: within the longest horizon.
+pub const EVENT_TIME_S: Interval = Interval::closed(0.0, 3600.0);
+
+/// `sensor.noise_std_deg`: 10 deg (deg/s) of noise is no sensor.
+pub const SENSOR_NOISE_DEG: Interval = Interval::closed(0.0, 10.0);
+
+/// `sensor.bias_deg`: +-10 deg (deg/s).
+pub const SENSOR_BIAS_DEG: Interval = Interval::closed(-10.0, 10.0);
+
+/// `sensor.delay_intervals`: 100 control intervals is a second at the paper's dt,
+/// three times the short period's time constants; each sub-env keeps that many past
+/// states.
+pub const SENSOR_DELAY_INTERVALS: Interval = Interval::closed(0.0, 100.0);
+
+/// `fault.effectiveness`: the fraction of the tail's effect left, from none to all.
+pub const EFFECTIVENESS: Interval = Interval::closed(0.0, 1.0);

@@ -14,7 +14,13 @@ use f8_plant::{
 };
 use proptest::prelude::*;
 
-fn spec_with(model: Model, lag: bool, dt_s: f64, action_repeat: u32, horizon_s: f64) -> EnvSpec {
+pub(crate) fn spec_with(
+    model: Model,
+    lag: bool,
+    dt_s: f64,
+    action_repeat: u32,
+    horizon_s: f64,
+) -> EnvSpec {
     let spec = EnvSpec {
         model,
         dt_s,
@@ -34,7 +40,7 @@ fn spec_with(model: Model, lag: bool, dt_s: f64, action_repeat: u32, horizon_s: 
     spec
 }
 
-fn state(alpha_deg: f64, theta_deg: f64, q_deg_s: f64) -> PlantState {
+pub(crate) fn state(alpha_deg: f64, theta_deg: f64, q_deg_s: f64) -> PlantState {
     PlantState::new(
         alpha_deg.to_radians(),
         theta_deg.to_radians(),
@@ -328,7 +334,7 @@ struct Seen {
 /// Drives N single envs by the vector env's rules (autoreset by hand) and the vector
 /// env itself with the same actions and initial states; every output must agree to
 /// the bit.
-fn vector_matches_singles(
+pub(crate) fn vector_matches_singles(
     spec: &EnvSpec,
     n: usize,
     max_steps: Option<usize>,
@@ -336,15 +342,40 @@ fn vector_matches_singles(
     starts: &[Vec<PlantState>],
     actions: &[Vec<f64>],
 ) {
+    vector_matches_seeded_singles(spec, n, max_steps, autoreset, starts, &[], actions);
+}
+
+/// `vector_matches_singles` with an episode seed per initial state (0 where `seeds`
+/// has none): the drawn plants, gusts and sensor noise must agree too.
+pub(crate) fn vector_matches_seeded_singles(
+    spec: &EnvSpec,
+    n: usize,
+    max_steps: Option<usize>,
+    autoreset: Autoreset,
+    starts: &[Vec<PlantState>],
+    seeds: &[Vec<u64>],
+    actions: &[Vec<f64>],
+) {
     let mut vector = VectorEnv::new(spec, n, max_steps, autoreset).unwrap();
     let mut singles: Vec<Env> = (0..n).map(|_| Env::new(spec)).collect();
-    let mut queues: Vec<std::collections::VecDeque<PlantState>> =
-        starts.iter().map(|s| s.iter().copied().collect()).collect();
+    let seed_of = |i: usize, k: usize| seeds.get(i).and_then(|s| s.get(k)).copied().unwrap_or(0);
+    let mut queues: Vec<std::collections::VecDeque<(PlantState, u64)>> = starts
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            s.iter()
+                .enumerate()
+                .map(|(k, x)| (*x, seed_of(i, k)))
+                .collect()
+        })
+        .collect();
     for (i, single) in singles.iter_mut().enumerate() {
-        vector.push_initial_states(i, &starts[i]).unwrap();
+        let all: Vec<u64> = (0..starts[i].len()).map(|k| seed_of(i, k)).collect();
+        vector.push_initial_draws(i, &starts[i], &all).unwrap();
         vector.reset_env(i, None).unwrap();
         single.set_max_steps(max_steps).unwrap();
-        single.reset(queues[i].pop_front().unwrap());
+        let (s, seed) = queues[i].pop_front().unwrap();
+        single.reset_seeded(s, seed);
     }
     let mut pending = vec![false; n];
     let d = spec.plant().state_dim();
@@ -352,8 +383,8 @@ fn vector_matches_singles(
         if autoreset == Autoreset::Disabled {
             for (i, single) in singles.iter_mut().enumerate() {
                 if single.ended() {
-                    let s = queues[i].pop_front().unwrap();
-                    single.reset(s);
+                    let (s, seed) = queues[i].pop_front().unwrap();
+                    single.reset_seeded(s, seed);
                     vector.reset_env(i, Some(s)).unwrap();
                 }
             }
@@ -363,7 +394,8 @@ fn vector_matches_singles(
             let mut obs = vec![0f32; d];
             let seen = if pending[i] {
                 pending[i] = false;
-                singles[i].reset(queues[i].pop_front().unwrap());
+                let (s, seed) = queues[i].pop_front().unwrap();
+                singles[i].reset_seeded(s, seed);
                 singles[i].observe(&mut obs);
                 Seen {
                     obs,
@@ -388,7 +420,8 @@ fn vector_matches_singles(
                 if ended.is_some() {
                     match autoreset {
                         Autoreset::SameStep => {
-                            singles[i].reset(queues[i].pop_front().unwrap());
+                            let (s, seed) = queues[i].pop_front().unwrap();
+                            singles[i].reset_seeded(s, seed);
                             singles[i].observe(&mut obs);
                         }
                         Autoreset::NextStep => pending[i] = true,

@@ -9,5 +9,6 @@ mod dynamics;
 mod env;
 mod lqr;
 mod protocol;
+mod robust;
 mod spec;
 mod step;

@@ -40,7 +40,11 @@ fn by_hand(
 
 #[test]
 fn recorder_step_by_step_equals_run() {
-    for spec in EnvSpec::builtin_all() {
+    // By hand: the nominal plant (a drawn one steps through `robust::World`).
+    for spec in EnvSpec::builtin_all()
+        .into_iter()
+        .filter(|s| !s.is_stochastic())
+    {
         for c in classical() {
             for alpha0 in [5.0, 20.0, 26.5, 30.0] {
                 let initial = alpha_state(alpha0);

@@ -13,7 +13,16 @@ const PAPER: &str = BUILTIN_SPEC_SOURCES[0].1;
 #[test]
 fn builtin_specs_parse_and_round_trip() {
     let ids: Vec<_> = EnvSpec::builtin_all().into_iter().map(|s| s.id).collect();
-    assert_eq!(ids, ["F8Stall-v0", "F8StallFull-v0", "F8StallLag-v0"]);
+    assert_eq!(
+        ids,
+        [
+            "F8Stall-v0",
+            "F8StallFull-v0",
+            "F8StallLag-v0",
+            "F8StallRobust-v0",
+            "F8StallFault-v0"
+        ]
+    );
     for (id, text) in BUILTIN_SPEC_SOURCES {
         let spec = EnvSpec::from_toml_str(text).unwrap();
         assert_eq!(spec.id, id);
@@ -429,6 +438,10 @@ fn valid_specs() -> impl Strategy<Value = EnvSpec> {
                 reward: Reward {
                     l1_weight: band * 10.0,
                 },
+                uncertainty: None,
+                turbulence: None,
+                sensor: None,
+                fault: None,
             },
         )
 }
@@ -826,7 +839,11 @@ fn the_messages_python_users_read() {
 fn at_the_largest_dt_the_plant_still_flies() {
     use f8_plant::{run_from_alpha, GarrardJordan, PlantState};
     let law = GarrardJordan::third_order();
-    for spec in EnvSpec::builtin_all() {
+    // The drawn plants' own recovery is the robust envelope's business.
+    for spec in EnvSpec::builtin_all()
+        .into_iter()
+        .filter(|s| !s.is_stochastic())
+    {
         let spec = EnvSpec {
             dt_s: limits::DT_S.max,
             ..spec

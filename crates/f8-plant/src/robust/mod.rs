@@ -1,0 +1,246 @@
+//! The robustness suite's per-episode part: the plant an episode draws from its seed
+//! (coefficients, the fault), the air it flies in (Dryden turbulence, a discrete
+//! gust) and what its sensors show. A spec without the robustness tables never builds
+//! any of this: its envs step the nominal kernels as they always did.
+//!
+//! - [`rng`]: the episode's random streams;
+//! - [`dryden`]: the turbulence filter;
+//! - [`envelope`]: the recovery envelope over many drawn plants.
+//!
+//! One `World` steps one episode; the single env and each sub-env of the vector env
+//! hold their own and call the same `World::interval`, so sub-env i stays bit for bit
+//! the single env seeded alike.
+
+pub mod dryden;
+pub mod envelope;
+pub mod rng;
+
+use std::collections::VecDeque;
+
+use serde::{Deserialize, Serialize};
+
+use crate::elevator::Lag;
+use crate::model::{Coefficients, AIRSPEED_M_S};
+use crate::plant::{Plant, PlantState, StepOutput};
+use crate::rk4::Disturbed;
+use crate::spec::{EnvSpec, Fault, FaultKind, Sensor, Turbulence, Uncertainty};
+use dryden::Dryden;
+use rng::{Purpose, Stream};
+
+/// The robustness tables of a spec, resolved once.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobustRules {
+    pub plant: Plant,
+    pub uncertainty: Option<Uncertainty>,
+    pub turbulence: Option<Turbulence>,
+    pub dryden: Option<Dryden>,
+    pub sensor: Option<Sensor>,
+    pub fault: Option<Fault>,
+    pub dt_s: f64,
+}
+
+/// The group each coefficient belongs to (in `Coefficients::named`'s order): 0
+/// damping, 1 static stability, 2 control, 3 nonlinear.
+const GROUP: [usize; 17] = [0, 2, 3, 3, 3, 3, 1, 0, 2, 3, 3, 2, 2, 2, 2, 2, 2];
+
+impl RobustRules {
+    /// `None` for a spec without robustness tables.
+    pub fn new(spec: &EnvSpec) -> Option<RobustRules> {
+        if !spec.is_stochastic() {
+            return None;
+        }
+        let dryden = spec
+            .turbulence
+            .filter(|t| t.sigma_w_m_s > 0.0)
+            .map(|t| Dryden::new(t.sigma_w_m_s, t.scale_length_m, AIRSPEED_M_S, spec.dt_s));
+        Some(RobustRules {
+            plant: spec.plant(),
+            uncertainty: spec.uncertainty,
+            turbulence: spec.turbulence,
+            dryden,
+            sensor: spec.sensor,
+            fault: spec.fault,
+            dt_s: spec.dt_s,
+        })
+    }
+
+    /// The plant an episode seeded `seed` flies.
+    pub fn draw(&self, seed: u64) -> PlantDraw {
+        let mut coefficients = Coefficients::NOMINAL;
+        if let Some(u) = &self.uncertainty {
+            let fractions = [u.damping, u.static_stability, u.control, u.nonlinear];
+            let mut rng = Stream::new(seed, Purpose::Uncertainty);
+            for (slot, group) in coefficients.slots().into_iter().zip(GROUP) {
+                // Every coefficient draws, whatever its group's fraction: the draws of
+                // one group do not move when another is switched on.
+                let f = fractions[group] * (2.0 * rng.uniform() - 1.0);
+                *slot *= 1.0 + f;
+            }
+        }
+        let fault = self.fault.map(|f| {
+            let mut rng = Stream::new(seed, Purpose::Fault);
+            let time_s = f.time_s.at(rng.uniform());
+            let u = rng.uniform();
+            let value = match f.kind {
+                FaultKind::Effectiveness => f.effectiveness.map(|e| e.at(u)),
+                FaultKind::RateLimit => f.rate_limit_deg_s.map(|r| r.at(u)),
+                FaultKind::Stuck => None,
+            };
+            DrawnFault {
+                kind: f.kind,
+                time_s,
+                value,
+            }
+        });
+        PlantDraw {
+            seed,
+            coefficients,
+            fault,
+        }
+    }
+}
+
+/// A fault as drawn for one episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DrawnFault {
+    pub kind: FaultKind,
+    pub time_s: f64,
+    /// The effectiveness left, or the rate limit after the fault (deg/s).
+    pub value: Option<f64>,
+}
+
+/// What an episode's seed decided about its plant.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlantDraw {
+    pub seed: u64,
+    pub coefficients: Coefficients,
+    pub fault: Option<DrawnFault>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct SensorState {
+    rng: Stream,
+    /// The true aircraft states of the last `delay + 1` interval ends (the initial
+    /// one first while fewer have been flown).
+    history: VecDeque<[f64; 3]>,
+    /// The last measurement of alpha, theta, q.
+    measured: [f64; 3],
+}
+
+/// One episode's plant, air and sensors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct World {
+    pub draw: PlantDraw,
+    /// The Dryden filter's state and its stream.
+    gust: Option<([f64; 2], Stream)>,
+    sensor: Option<SensorState>,
+    /// The deflection a stuck elevator holds, from the fault on.
+    stuck_rad: Option<f64>,
+    intervals: u64,
+}
+
+impl World {
+    /// The episode seeded `seed`, starting at `initial`.
+    pub fn new(rules: &RobustRules, seed: u64, initial: &PlantState) -> World {
+        let gust = rules.dryden.as_ref().map(|d| {
+            let mut rng = Stream::new(seed, Purpose::Turbulence);
+            (d.start(&mut rng), rng)
+        });
+        let sensor = rules.sensor.map(|_| SensorState {
+            rng: Stream::new(seed, Purpose::Sensor),
+            history: VecDeque::from([[initial[0], initial[1], initial[2]]]),
+            measured: [0.0; 3],
+        });
+        let mut world = World {
+            draw: rules.draw(seed),
+            gust,
+            sensor,
+            stuck_rad: None,
+            intervals: 0,
+        };
+        world.measure(rules);
+        world
+    }
+
+    /// The vertical gust over the coming interval (m/s), advancing the filter.
+    fn gust_m_s(&mut self, rules: &RobustRules, t_s: f64) -> f64 {
+        let mut w = 0.0;
+        if let (Some((x, rng)), Some(d)) = (self.gust.as_mut(), rules.dryden.as_ref()) {
+            w = d.output(*x);
+            *x = d.next(*x, rng);
+        }
+        if let Some(t) = &rules.turbulence {
+            if t.gust_amplitude_m_s != 0.0 {
+                let x_m = AIRSPEED_M_S * (t_s - t.gust_start_s);
+                if (0.0..=t.gust_length_m).contains(&x_m) {
+                    let phase = std::f64::consts::TAU * x_m / t.gust_length_m;
+                    w += 0.5 * t.gust_amplitude_m_s * (1.0 - phase.cos());
+                }
+            }
+        }
+        w
+    }
+
+    /// One control interval from `state` with `command_rad`: what the plant gave and
+    /// the command the tail was given (a stuck elevator's own, from the fault on).
+    pub fn interval(
+        &mut self,
+        rules: &RobustRules,
+        state: &PlantState,
+        command_rad: f64,
+    ) -> (StepOutput, f64) {
+        let plant = &rules.plant;
+        let t_s = self.intervals as f64 * rules.dt_s;
+        let mut lag: Lag = plant.elevator.lag();
+        let mut command = command_rad;
+        let mut effectiveness = 1.0;
+        if let Some(f) = self.draw.fault.filter(|f| t_s >= f.time_s) {
+            match f.kind {
+                FaultKind::Effectiveness => effectiveness = f.value.unwrap_or(1.0),
+                // The ideal tail's component is the deflection it last took.
+                FaultKind::Stuck => command = *self.stuck_rad.get_or_insert(state[3]),
+                FaultKind::RateLimit => {
+                    lag.rate_limit_rad_s = f.value.map_or(lag.rate_limit_rad_s, f64::to_radians)
+                }
+            }
+        }
+        let gust_rad = self.gust_m_s(rules, t_s) / AIRSPEED_M_S;
+        let dynamics = Disturbed {
+            model: plant.model,
+            coefficients: self.draw.coefficients,
+            gust_rad,
+            effectiveness,
+        };
+        let out = plant.step_disturbed(dynamics, lag, state, command);
+        self.intervals += 1;
+        if let (Some(s), Some(spec)) = (self.sensor.as_mut(), rules.sensor.as_ref()) {
+            s.history
+                .push_back([out.state[0], out.state[1], out.state[2]]);
+            if s.history.len() > spec.delay_intervals as usize + 1 {
+                s.history.pop_front();
+            }
+        }
+        (out, command)
+    }
+
+    /// A new measurement (after a reset or a step): the state `delay` intervals back,
+    /// biased, with fresh noise.
+    pub fn measure(&mut self, rules: &RobustRules) {
+        if let (Some(s), Some(spec)) = (self.sensor.as_mut(), rules.sensor.as_ref()) {
+            let x = s.history.front().copied().unwrap_or([0.0; 3]);
+            for (i, m) in s.measured.iter_mut().enumerate() {
+                let noise = s.rng.normal();
+                *m = x[i] + (spec.bias_deg[i] + spec.noise_std_deg[i] * noise).to_radians();
+            }
+        }
+    }
+
+    /// What the agent sees of `state` (the true one): the last measurement with the
+    /// sensors, the state itself without. The elevator component is the true one.
+    pub fn observed(&self, state: &PlantState) -> PlantState {
+        match &self.sensor {
+            Some(s) => PlantState::new(s.measured[0], s.measured[1], s.measured[2], state[3]),
+            None => *state,
+        }
+    }
+}
