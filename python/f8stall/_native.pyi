@@ -20,6 +20,7 @@ __all__ = [
     "builtin_spec_ids",
     "envelope",
     "load_policy",
+    "robust_envelope",
     "run_protocol",
     "simulate",
 ]
