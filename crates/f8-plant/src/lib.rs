@@ -1,6 +1,7 @@
 //! The F-8 Crusader stall-recovery plant (Garrard and Jordan 1977; Roncero and
 //! Balakrishnan): dynamics, RK4 steps with exact sensitivities, the elevator, the
-//! classical controllers, the stall-recovery protocol and its envelope search.
+//! classical controllers, the stall-recovery protocol and its envelope search, and
+//! the robustness suite (`robust`: drawn plants, turbulence, sensors, faults).
 //!
 //! Pure Rust: the Python binding lives in its own crate.
 
