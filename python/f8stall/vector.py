@@ -189,8 +189,10 @@ class F8StallVectorEnv(VectorEnv):
         obs, rewards, terminated, truncated, info = out
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
             reset_now = info.get("_final_obs", np.zeros(self.num_envs, dtype=np.bool_))
-        else:
+        elif self.autoreset_mode == AutoresetMode.NEXT_STEP:
             reset_now = ~info["_elevator_deg"]
+        else:  # DISABLED: the caller's reset() reports the plant
+            return out
         for i in np.flatnonzero(reset_now):
             info = self._add_info(info, {"plant": self.plant(int(i))}, int(i))
         return obs, rewards, terminated, truncated, info
