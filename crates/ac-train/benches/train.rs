@@ -8,8 +8,11 @@
 use std::hint::black_box;
 use std::time::Duration;
 
+use ac_train::dhp::ActionLaw;
+use ac_train::laws::ActionNet;
 use ac_train::{TrainConfig, Trainer};
 use criterion::{criterion_group, criterion_main, Criterion};
+use f8_plant::protocol::run_from_alpha;
 use f8_plant::{Controller, EnvSpec, GarrardJordan, PlantState};
 
 fn train(c: &mut Criterion) {
@@ -37,13 +40,29 @@ fn command(c: &mut Criterion) {
     let mut t = Trainer::new(&spec, &small, 0).unwrap();
     t.train(|_, _| {});
     let policy = t.policy();
+    let limit_rad = spec.elevator_limit_deg.to_radians();
+    // The command as the general (allocating) code computes it: same bits.
+    let general = ActionNet::general(&policy.file().action);
     let third = GarrardJordan::third_order();
     let x = PlantState::new(0.5, -0.1, -0.4, 0.0);
     let mut group = c.benchmark_group("command");
     group.bench_function("adaptive_critic", |b| {
         b.iter(|| policy.command(black_box(&x)))
     });
+    group.bench_function("adaptive_critic_general", |b| {
+        b.iter(|| general.preclip(black_box(&x)).clamp(-limit_rad, limit_rad))
+    });
     group.bench_function("third_order", |b| b.iter(|| third.command(black_box(&x))));
+    group.finish();
+
+    // One flown protocol run (30 s from alpha0 = 30 deg, the report's cost quadratures).
+    let mut group = c.benchmark_group("protocol");
+    group.bench_function("adaptive_critic", |b| {
+        b.iter(|| run_from_alpha(&spec, &policy, black_box(30.0)))
+    });
+    group.bench_function("third_order", |b| {
+        b.iter(|| run_from_alpha(&spec, &third, black_box(30.0)))
+    });
     group.finish();
 }
 

@@ -33,22 +33,40 @@ fn input(net: &Network, x: &PlantState) -> [f64; 4] {
     v
 }
 
+impl CriticNet {
+    /// The critic of the general code ([`Network::prepare_general`]).
+    #[doc(hidden)]
+    pub fn general(net: &Network) -> CriticNet {
+        CriticNet(net.prepare_general())
+    }
+}
+
+impl ActionNet {
+    /// The action network of the general code ([`Network::prepare_general`]).
+    #[doc(hidden)]
+    pub fn general(net: &Network) -> ActionNet {
+        ActionNet(net.prepare_general())
+    }
+}
+
 impl Costate for CriticNet {
     fn costate(&self, x: &PlantState) -> Vector4<f64> {
         let n = self.0.network().inputs();
-        let y = self.0.forward(&input(self.0.network(), x)[..n]);
         let mut l = Vector4::zeros();
-        l.as_mut_slice()[..n].copy_from_slice(&y);
+        self.0
+            .forward_into(&input(self.0.network(), x)[..n], &mut l.as_mut_slice()[..n]);
         l
     }
 
     fn costate_with_jacobian(&self, x: &PlantState) -> (Vector4<f64>, Matrix4<f64>) {
         let n = self.0.network().inputs();
-        let (y, jac) = self
-            .0
-            .forward_with_input_jacobian(&input(self.0.network(), x)[..n]);
         let mut l = Vector4::zeros();
-        l.as_mut_slice()[..n].copy_from_slice(&y);
+        let mut jac = [0.0; 16];
+        self.0.forward_with_input_jacobian_into(
+            &input(self.0.network(), x)[..n],
+            &mut l.as_mut_slice()[..n],
+            &mut jac[..n * n],
+        );
         let mut j = Matrix4::zeros();
         for r in 0..n {
             for c in 0..n {
@@ -62,16 +80,21 @@ impl Costate for CriticNet {
 impl ActionLaw for ActionNet {
     fn preclip(&self, x: &PlantState) -> f64 {
         let n = self.0.network().inputs();
-        self.0.forward(&input(self.0.network(), x)[..n])[0]
+        let mut y = [0.0];
+        self.0
+            .forward_into(&input(self.0.network(), x)[..n], &mut y);
+        y[0]
     }
 
     fn preclip_with_gradient(&self, x: &PlantState) -> (f64, Vector4<f64>) {
         let n = self.0.network().inputs();
-        let (y, jac) = self
-            .0
-            .forward_with_input_jacobian(&input(self.0.network(), x)[..n]);
+        let mut y = [0.0];
         let mut g = Vector4::zeros();
-        g.as_mut_slice()[..n].copy_from_slice(&jac[..n]);
+        self.0.forward_with_input_jacobian_into(
+            &input(self.0.network(), x)[..n],
+            &mut y,
+            &mut g.as_mut_slice()[..n],
+        );
         (y[0], g)
     }
 }

@@ -22,6 +22,7 @@
 pub mod config;
 pub mod dhp;
 pub mod fit;
+mod fixed;
 pub mod laws;
 pub mod net;
 pub mod policy;

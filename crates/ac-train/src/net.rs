@@ -10,6 +10,8 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::fixed::Kernel;
+
 /// Layer widths above this are refused: no policy needs them, and the weight count of
 /// the sizes stays far from overflowing.
 pub const MAX_LAYER_WIDTH: usize = 4096;
@@ -244,8 +246,19 @@ impl Network {
         Ok(())
     }
 
-    /// The trim terms evaluated once, for many evaluations at the same weights.
+    /// The trim terms evaluated once, for many evaluations at the same weights; the
+    /// paper's sizes get a fixed-size kernel (same bits as the general code, no
+    /// allocation per evaluation).
     pub fn prepare(&self) -> Prepared {
+        let mut p = self.prepare_general();
+        p.kernel = Kernel::of(self, &p.offset, &p.linear);
+        p
+    }
+
+    /// [`Network::prepare`] without the fixed-size kernel: the general code that every
+    /// size runs, kept beside the kernels to pin them bit for bit and to time them.
+    #[doc(hidden)]
+    pub fn prepare_general(&self) -> Prepared {
         let (n, m) = (self.inputs(), self.outputs());
         let mut offset = vec![0.0; m];
         let mut linear = self.linear.clone();
@@ -261,6 +274,7 @@ impl Network {
             net: self.clone(),
             offset,
             linear,
+            kernel: None,
         }
     }
 
@@ -457,6 +471,7 @@ pub struct Prepared {
     offset: Vec<f64>,
     /// The fixed linear term less the bare network's slope at trim when flat.
     linear: Vec<f64>,
+    pub(crate) kernel: Option<Kernel>,
 }
 
 impl Prepared {
@@ -472,12 +487,49 @@ impl Prepared {
     }
 
     pub fn forward(&self, x: &[f64]) -> Vec<f64> {
-        let mut y = self.net.raw_pass(x).y;
-        self.finish(x, &mut y);
+        let mut y = vec![0.0; self.net.outputs()];
+        self.forward_into(x, &mut y);
         y
     }
 
     pub fn forward_with_input_jacobian(&self, x: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let (n, m) = (self.net.inputs(), self.net.outputs());
+        let (mut y, mut jac) = (vec![0.0; m], vec![0.0; m * n]);
+        self.forward_with_input_jacobian_into(x, &mut y, &mut jac);
+        (y, jac)
+    }
+
+    /// [`Prepared::forward`] into `y` (`outputs()` long): no allocation at the paper's
+    /// sizes.
+    pub fn forward_into(&self, x: &[f64], y: &mut [f64]) {
+        assert_eq!(x.len(), self.net.inputs());
+        assert_eq!(y.len(), self.net.outputs());
+        match &self.kernel {
+            Some(k) => k.forward_into(x, y),
+            None => {
+                y.copy_from_slice(&self.net.raw_pass(x).y);
+                self.finish(x, y);
+            }
+        }
+    }
+
+    /// [`Prepared::forward_with_input_jacobian`] into `y` and `jac` (row-major,
+    /// `outputs x inputs`): no allocation at the paper's sizes.
+    pub fn forward_with_input_jacobian_into(&self, x: &[f64], y: &mut [f64], jac: &mut [f64]) {
+        assert_eq!(x.len(), self.net.inputs());
+        assert_eq!(y.len(), self.net.outputs());
+        assert_eq!(jac.len(), self.net.outputs() * self.net.inputs());
+        match &self.kernel {
+            Some(k) => k.forward_with_input_jacobian_into(x, y, jac),
+            None => {
+                let (general_y, general_jac) = self.general_forward_with_input_jacobian(x);
+                y.copy_from_slice(&general_y);
+                jac.copy_from_slice(&general_jac);
+            }
+        }
+    }
+
+    fn general_forward_with_input_jacobian(&self, x: &[f64]) -> (Vec<f64>, Vec<f64>) {
         let p = self.net.raw_pass(x);
         let mut jac = self.net.raw_input_jacobian(&p);
         jac.iter_mut().zip(&self.linear).for_each(|(a, b)| *a += b);
@@ -510,8 +562,10 @@ impl PreparedWeights {
     }
 }
 
+/// The dot product of every layer: a sequential sum (the fixed-size kernels call this
+/// very function, so that their sums are the general code's).
 #[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(a, b)| a * b).sum()
 }
 

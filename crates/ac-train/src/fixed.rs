@@ -1,0 +1,242 @@
+//! The networks of the paper's sizes on the stack: the same forward pass and input
+//! Jacobian as [`crate::net`]'s general code, with the layer widths known at compile
+//! time, so that a command or a costate allocates nothing.
+//!
+//! Every value is computed by the very operations of the general code, in the same
+//! order (the same [`dot`], the same accumulations from zero), so the two agree bit for
+//! bit: a policy commands, and a training run writes, exactly what the general code
+//! would (pinned by the tests here and by `tests/pinned.rs`).
+
+use crate::net::{dot, Network};
+
+/// `[inputs, hidden 1, hidden 2, outputs]` of a network with its trim terms, unpacked.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Fixed<const N: usize, const H1: usize, const H2: usize, const M: usize> {
+    input_scale: [f64; N],
+    w1: [[f64; N]; H1],
+    b1: [f64; H1],
+    w2: [[f64; H1]; H2],
+    b2: [f64; H2],
+    w3: [[f64; H2]; M],
+    b3: [f64; M],
+    output_scale: [f64; M],
+    offset: [f64; M],
+    /// The prepared linear term (less the slope at trim when flat), row-major.
+    linear: [[f64; N]; M],
+}
+
+fn rows<const R: usize, const C: usize>(w: &[f64]) -> [[f64; C]; R] {
+    std::array::from_fn(|r| std::array::from_fn(|c| w[r * C + c]))
+}
+
+fn array<const K: usize>(v: &[f64]) -> [f64; K] {
+    std::array::from_fn(|i| v[i])
+}
+
+impl<const N: usize, const H1: usize, const H2: usize, const M: usize> Fixed<N, H1, H2, M> {
+    fn new(net: &Network, offset: &[f64], linear: &[f64]) -> Self {
+        debug_assert_eq!(net.sizes, [N, H1, H2, M]);
+        let w = &net.weights;
+        let (w1, b1) = (0, H1 * N);
+        let w2 = b1 + H1;
+        let b2 = w2 + H2 * H1;
+        let w3 = b2 + H2;
+        let b3 = w3 + M * H2;
+        Fixed {
+            input_scale: array(&net.input_scale),
+            w1: rows(&w[w1..b1]),
+            b1: array(&w[b1..w2]),
+            w2: rows(&w[w2..b2]),
+            b2: array(&w[b2..w3]),
+            w3: rows(&w[w3..b3]),
+            b3: array(&w[b3..]),
+            output_scale: array(&net.output_scale),
+            offset: array(offset),
+            linear: rows(linear),
+        }
+    }
+
+    /// The hidden activations (as `Network::raw_pass`).
+    #[inline(always)]
+    fn hidden(&self, x: &[f64; N]) -> ([f64; H1], [f64; H2]) {
+        let z0: [f64; N] = std::array::from_fn(|c| x[c] / self.input_scale[c]);
+        let h1: [f64; H1] = std::array::from_fn(|i| (self.b1[i] + dot(&self.w1[i], &z0)).tanh());
+        let h2: [f64; H2] = std::array::from_fn(|j| (self.b2[j] + dot(&self.w2[j], &h1)).tanh());
+        (h1, h2)
+    }
+
+    /// The output from the last hidden layer (as `raw_pass`, then `Prepared::finish`).
+    #[inline(always)]
+    fn output(&self, x: &[f64; N], h2: &[f64; H2]) -> [f64; M] {
+        std::array::from_fn(|k| {
+            let mut y = self.output_scale[k] * (self.b3[k] + dot(&self.w3[k], h2));
+            y += dot(&self.linear[k], x) - self.offset[k];
+            y
+        })
+    }
+
+    #[inline(always)]
+    fn forward(&self, x: &[f64; N]) -> [f64; M] {
+        let (_, h2) = self.hidden(x);
+        self.output(x, &h2)
+    }
+
+    /// The outputs and `dy/dx` (as `raw_input_jacobian` plus the prepared linear term).
+    // The index loops are the general code's, one for one: that is what keeps every
+    // accumulation in its order.
+    #[allow(clippy::needless_range_loop)]
+    #[inline(always)]
+    fn forward_with_input_jacobian(&self, x: &[f64; N]) -> ([f64; M], [[f64; N]; M]) {
+        let (h1, h2) = self.hidden(x);
+        let mut d1 = [[0.0; N]; H1];
+        for i in 0..H1 {
+            let g = 1.0 - h1[i] * h1[i];
+            for c in 0..N {
+                d1[i][c] = g * self.w1[i][c] / self.input_scale[c];
+            }
+        }
+        let mut d2 = [[0.0; N]; H2];
+        for j in 0..H2 {
+            let g = 1.0 - h2[j] * h2[j];
+            for i in 0..H1 {
+                let a = g * self.w2[j][i];
+                for c in 0..N {
+                    d2[j][c] += a * d1[i][c];
+                }
+            }
+        }
+        let mut jac = [[0.0; N]; M];
+        for k in 0..M {
+            for j in 0..H2 {
+                let a = self.output_scale[k] * self.w3[k][j];
+                for c in 0..N {
+                    jac[k][c] += a * d2[j][c];
+                }
+            }
+            for c in 0..N {
+                jac[k][c] += self.linear[k][c];
+            }
+        }
+        (self.output(x, &h2), jac)
+    }
+
+    fn forward_into(&self, x: &[f64], y: &mut [f64]) {
+        y.copy_from_slice(&self.forward(&array(x)));
+    }
+
+    fn forward_with_input_jacobian_into(&self, x: &[f64], y: &mut [f64], jac: &mut [f64]) {
+        let (out, j) = self.forward_with_input_jacobian(&array(x));
+        y.copy_from_slice(&out);
+        for (row, j) in jac.chunks_exact_mut(N).zip(&j) {
+            row.copy_from_slice(j);
+        }
+    }
+}
+
+/// The sizes with a fixed-size kernel: the default networks (`action_hidden = [4, 4]`,
+/// `critic_hidden = [8, 8]`) of the 3-state plant and of the lag's 4 states.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Kernel {
+    Action3(Box<Fixed<3, 4, 4, 1>>),
+    Action4(Box<Fixed<4, 4, 4, 1>>),
+    Critic3(Box<Fixed<3, 8, 8, 3>>),
+    Critic4(Box<Fixed<4, 8, 8, 4>>),
+}
+
+macro_rules! each {
+    ($kernel:expr, $k:ident => $body:expr) => {
+        match $kernel {
+            Kernel::Action3($k) => $body,
+            Kernel::Action4($k) => $body,
+            Kernel::Critic3($k) => $body,
+            Kernel::Critic4($k) => $body,
+        }
+    };
+}
+
+impl Kernel {
+    /// The kernel of a network's sizes, if it has one.
+    pub(crate) fn of(net: &Network, offset: &[f64], linear: &[f64]) -> Option<Kernel> {
+        Some(match net.sizes {
+            [3, 4, 4, 1] => Kernel::Action3(Box::new(Fixed::new(net, offset, linear))),
+            [4, 4, 4, 1] => Kernel::Action4(Box::new(Fixed::new(net, offset, linear))),
+            [3, 8, 8, 3] => Kernel::Critic3(Box::new(Fixed::new(net, offset, linear))),
+            [4, 8, 8, 4] => Kernel::Critic4(Box::new(Fixed::new(net, offset, linear))),
+            _ => return None,
+        })
+    }
+
+    #[inline]
+    pub(crate) fn forward_into(&self, x: &[f64], y: &mut [f64]) {
+        each!(self, k => k.forward_into(x, y))
+    }
+
+    /// `dy/dx` row-major (`outputs x inputs`).
+    #[inline]
+    pub(crate) fn forward_with_input_jacobian_into(
+        &self,
+        x: &[f64],
+        y: &mut [f64],
+        jac: &mut [f64],
+    ) {
+        each!(self, k => k.forward_with_input_jacobian_into(x, y, jac))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::net::Origin;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|v| v.to_bits()).collect()
+    }
+
+    #[test]
+    fn kernels_give_the_general_codes_bits_at_every_state() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for sizes in [[3, 4, 4, 1], [4, 4, 4, 1], [3, 8, 8, 3], [4, 8, 8, 4]] {
+            for origin in [Origin::Free, Origin::Zero, Origin::Flat] {
+                let [n, _, _, m] = sizes;
+                let input_scale = (0..n).map(|_| rng.random_range(0.1..2.0)).collect();
+                let output_scale = (0..m).map(|_| rng.random_range(0.1..2.0)).collect();
+                let mut net = Network::new(sizes, input_scale, output_scale, origin, 1.0, &mut rng);
+                net.weights
+                    .iter_mut()
+                    .for_each(|w| *w += rng.random_range(-0.5..0.5));
+                net.linear = (0..n * m).map(|_| rng.random_range(-3.0..3.0)).collect();
+                let fast = net.prepare();
+                let general = net.prepare_general();
+                assert!(fast.kernel.is_some() && general.kernel.is_none());
+                for i in 0..5000 {
+                    // Trim, small, the stall region and far beyond (saturated tanh).
+                    let spread = [0.0, 1e-6, 0.3, 1.0, 30.0][i % 5];
+                    let x: Vec<f64> = (0..n)
+                        .map(|_| spread * rng.random_range(-1.0..1.0))
+                        .collect();
+                    assert_eq!(bits(&fast.forward(&x)), bits(&general.forward(&x)));
+                    let (fy, fj) = fast.forward_with_input_jacobian(&x);
+                    let (gy, gj) = general.forward_with_input_jacobian(&x);
+                    assert_eq!(bits(&fy), bits(&gy), "{sizes:?} {origin:?} {x:?}");
+                    assert_eq!(bits(&fj), bits(&gj), "{sizes:?} {origin:?} {x:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn other_sizes_take_the_general_code() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let net = Network::new(
+            [3, 5, 3, 1],
+            vec![1.0; 3],
+            vec![1.0],
+            Origin::Flat,
+            1.0,
+            &mut rng,
+        );
+        assert!(net.prepare().kernel.is_none());
+    }
+}
