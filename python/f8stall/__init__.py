@@ -20,6 +20,7 @@ from f8stall.policies import (
     load_policy,
 )
 from f8stall.protocol import envelope, run_protocol, run_protocols, simulate
+from f8stall.region import recovery_region
 from f8stall.vector import F8StallVectorEnv
 
 
@@ -58,6 +59,7 @@ __all__ = [
     "classical_policies",
     "envelope",
     "load_policy",
+    "recovery_region",
     "register_envs",
     "run_protocol",
     "run_protocols",

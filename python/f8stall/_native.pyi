@@ -20,6 +20,7 @@ __all__ = [
     "builtin_spec_ids",
     "envelope",
     "load_policy",
+    "recovery_region",
     "run_protocol",
     "simulate",
 ]
@@ -168,3 +169,10 @@ def envelope(
     resolution_deg: float = 0.01,
     criterion: str = "strict",
 ) -> EnvelopeResult: ...
+def recovery_region(
+    spec: Spec,
+    policy: Any,
+    plane: str = "alpha_q",
+    alpha0_deg: tuple[float, float, float] | None = None,
+    second: tuple[float, float, float] | None = None,
+) -> dict[str, Any]: ...

@@ -6,6 +6,7 @@
 - ``ProtocolResult``: ``run_protocol``'s answer, the metrics and the undiscounted
   ``return``.
 - ``EnvelopeResult``: ``envelope``'s answer.
+- ``RegionResult``: ``recovery_region``'s answer.
 - ``StepInfo``: the ``info`` of ``F8StallEnv.step``: the elevator and the altitude every
   step, the metrics only at the step that ends the episode.
 
@@ -14,6 +15,8 @@ They are plain dicts at run time; the classes only tell type checkers their keys
 
 import sys
 
+import numpy as np
+
 # No ``from __future__ import annotations``: TypedDict reads ``NotRequired`` from the
 # evaluated annotations at run time (``__required_keys__``).
 if sys.version_info >= (3, 11):
@@ -21,7 +24,13 @@ if sys.version_info >= (3, 11):
 else:  # typing's TypedDict of 3.10 knows no NotRequired; gymnasium needs typing_extensions
     from typing_extensions import NotRequired, TypedDict
 
-__all__ = ["EnvelopeResult", "EpisodeMetrics", "ProtocolResult", "StepInfo"]
+__all__ = [
+    "EnvelopeResult",
+    "EpisodeMetrics",
+    "ProtocolResult",
+    "RegionResult",
+    "StepInfo",
+]
 
 
 class EpisodeMetrics(TypedDict):
@@ -87,3 +96,23 @@ class StepInfo(TypedDict):
     time_at_elevator_limit_s: NotRequired[float]
     steps: NotRequired[int]
     final_alpha_deg: NotRequired[float]
+
+
+class RegionResult(TypedDict):
+    """``recovery_region``'s answer. The maps have one row per value of the second
+    axis (``q0_deg_s`` on the plane ``"alpha_q"``, ``theta0_deg`` on ``"alpha_theta"``)
+    and one column per ``alpha0_deg``."""
+
+    plane: str
+    """``"alpha_q"`` (theta0 = 0) or ``"alpha_theta"`` (q0 = 0)."""
+    alpha0_deg: np.ndarray
+    q0_deg_s: NotRequired[np.ndarray]
+    theta0_deg: NotRequired[np.ndarray]
+    strict: np.ndarray
+    """Never diverged, inside 0.1 deg (deg/s) of trim at the end: the paper's test."""
+    practical: np.ndarray
+    """Never diverged, inside the 1 deg (deg/s) band at the end."""
+    no_departure: np.ndarray
+    """Never diverged, alpha below the stall angle (23.5 deg) at the end."""
+    diverged: np.ndarray
+    """Left the divergence box (the episode terminated)."""

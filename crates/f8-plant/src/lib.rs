@@ -1,6 +1,7 @@
 //! The F-8 Crusader stall-recovery plant (Garrard and Jordan 1977; Roncero and
 //! Balakrishnan): dynamics, RK4 steps with exact sensitivities, the elevator, the
-//! classical controllers, the stall-recovery protocol and its envelope search.
+//! classical controllers, the stall-recovery protocol, its envelope search and
+//! the recovery regions off the alpha axis.
 //!
 //! Pure Rust: the Python binding lives in its own crate.
 
@@ -15,6 +16,7 @@ pub mod lqr;
 pub mod model;
 pub mod plant;
 pub mod protocol;
+pub mod region;
 pub mod report;
 mod rk4;
 mod sine;
@@ -27,4 +29,5 @@ pub use envelope::{envelope, envelope_of, Criterion, Envelope, EnvelopeError, En
 pub use model::Model;
 pub use plant::{Plant, PlantState, Sensitivities, StepOutput};
 pub use protocol::{run, run_from_alpha, simulate, Metrics, Recorder, STALL_ALPHA_DEG};
+pub use region::{region, region_of, Axis, Plane, RegionError, RegionMap, RegionOptions};
 pub use spec::{EnvSpec, SpecError};

@@ -3,7 +3,7 @@
 //! `RuntimeError`.
 
 use f8_plant::env::{EnvError, StateError};
-use f8_plant::{EnvelopeError, SpecError as PlantSpecError};
+use f8_plant::{EnvelopeError, RegionError, SpecError as PlantSpecError};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::PyErr;
@@ -34,5 +34,9 @@ pub fn state_error(e: StateError) -> PyErr {
 }
 
 pub fn envelope_error(e: EnvelopeError) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+pub fn region_error(e: RegionError) -> PyErr {
     PyValueError::new_err(e.to_string())
 }

@@ -11,6 +11,7 @@ mod errors;
 mod metrics;
 mod policy;
 mod protocol;
+mod region;
 mod spec;
 mod vector;
 
@@ -29,6 +30,7 @@ fn f8stall_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(protocol::run_protocol, m)?)?;
     m.add_function(wrap_pyfunction!(protocol::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(protocol::envelope, m)?)?;
+    m.add_function(wrap_pyfunction!(region::recovery_region, m)?)?;
     m.add("STALL_ALPHA_DEG", f8_plant::STALL_ALPHA_DEG)?;
     m.add("MAX_ENVS", f8_plant::env::MAX_ENVS)?;
     m.add("METRIC_NAMES", metrics::METRIC_NAMES.to_vec())?;

@@ -19,14 +19,14 @@ use crate::spec::{plant_state, Spec};
 /// A Python object with `predict(obs, state=, episode_start=, deterministic=True)`,
 /// flown in batches: one observation `(d,)` when a single flight is flown (as an
 /// env would give it), `(n, d)` for more.
-struct PyPolicy<'py> {
+pub(crate) struct PyPolicy<'py> {
     policy: Bound<'py, PyAny>,
     state: Py<PyAny>,
     actions: Vec<f64>,
 }
 
 impl<'py> PyPolicy<'py> {
-    fn new(policy: Bound<'py, PyAny>) -> PyResult<PyPolicy<'py>> {
+    pub(crate) fn new(policy: Bound<'py, PyAny>) -> PyResult<PyPolicy<'py>> {
         if !policy.hasattr("predict")? {
             return Err(pyo3::exceptions::PyTypeError::new_err(format!(
                 "policy {} has no predict(observation, state=None, episode_start=None, \
@@ -92,14 +92,14 @@ impl BatchPolicy for PyPolicy<'_> {
     }
 }
 
-fn fly_error(e: FlyError<PyErr>) -> PyErr {
+pub(crate) fn fly_error(e: FlyError<PyErr>) -> PyErr {
     match e {
         FlyError::Policy(e) => e,
         FlyError::Env(e) => env_error(e),
     }
 }
 
-fn never(e: FlyError<std::convert::Infallible>) -> PyErr {
+pub(crate) fn never(e: FlyError<std::convert::Infallible>) -> PyErr {
     match e {
         FlyError::Policy(never) => match never {},
         FlyError::Env(e) => env_error(e),

@@ -9,5 +9,6 @@ mod dynamics;
 mod env;
 mod lqr;
 mod protocol;
+mod region;
 mod spec;
 mod step;
