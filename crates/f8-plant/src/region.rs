@@ -11,7 +11,10 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::controller::Controller;
-use crate::env::fly::{fly_batch, BatchPolicy, ControllerPolicy, FlyError};
+use std::convert::Infallible;
+
+use crate::env::fly::{fly_batch, BatchPolicy, FlyError, PolicyInput};
+use crate::env::pool;
 use crate::envelope::Criterion;
 use crate::plant::PlantState;
 use crate::protocol::Metrics;
@@ -283,10 +286,38 @@ impl RegionMap {
     }
 }
 
+/// Commands computed at a time by one thread: a batch of starts splits over the cores
+/// for the controller's commands as it does for the plant's steps (the adaptive
+/// critic's network costs more per command than a plant step).
+const COMMAND_CHUNK: usize = 1024;
+
+/// A `Controller` as a batch policy whose commands split over the env's threads:
+/// command for command `env::ControllerPolicy`'s.
+#[derive(Clone, Copy)]
+pub struct ParallelControllerPolicy<'a>(pub &'a dyn Controller);
+
+impl BatchPolicy for ParallelControllerPolicy<'_> {
+    type Error = Infallible;
+    fn commands(&mut self, input: &PolicyInput<'_>, out: &mut [f64]) -> Result<(), Infallible> {
+        let controller = self.0;
+        let jobs: Vec<_> = out
+            .chunks_mut(COMMAND_CHUNK)
+            .zip(input.states.chunks(COMMAND_CHUNK))
+            .zip(input.flying.chunks(COMMAND_CHUNK))
+            .collect();
+        pool::run_all(jobs, |((out, states), flying)| {
+            for ((c, s), &f) in out.iter_mut().zip(states).zip(flying) {
+                *c = if f { controller.command(s) } else { 0.0 };
+            }
+        });
+        Ok(())
+    }
+}
+
 /// The region map of a native controller (the options are the caller's to check:
 /// see `RegionOptions::validate`).
 pub fn region(spec: &EnvSpec, controller: &dyn Controller, options: &RegionOptions) -> RegionMap {
-    match region_of(spec, &mut ControllerPolicy(controller), options) {
+    match region_of(spec, &mut ParallelControllerPolicy(controller), options) {
         Ok(m) => m,
         Err(FlyError::Policy(never)) => match never {},
         Err(FlyError::Env(e)) => panic!("the grid's starts are inside the box: {e}"),

@@ -2,7 +2,7 @@
 //! natively (GIL released), any other policy with `predict` through the same batched
 //! flights as the envelope.
 
-use f8_plant::env::ControllerPolicy;
+use f8_plant::region::ParallelControllerPolicy;
 use f8_plant::{Axis, Criterion, Plane, RegionOptions};
 use numpy::ndarray::Array2;
 use numpy::{PyArray1, PyArray2};
@@ -41,8 +41,10 @@ pub fn recovery_region<'py>(
     let map = if let Ok(c) = policy.cast::<NativeController>() {
         let c = c.get().clone();
         let s = &spec.inner;
-        py.detach(|| f8_plant::region_of(s, &mut ControllerPolicy(c.controller()), &options))
-            .map_err(never)?
+        py.detach(|| {
+            f8_plant::region_of(s, &mut ParallelControllerPolicy(c.controller()), &options)
+        })
+        .map_err(never)?
     } else {
         f8_plant::region_of(&spec.inner, &mut PyPolicy::new(policy.clone())?, &options)
             .map_err(fly_error)?

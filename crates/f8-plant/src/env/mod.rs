@@ -14,7 +14,7 @@
 mod chunk;
 pub mod error;
 pub mod fly;
-mod pool;
+pub(crate) mod pool;
 pub mod rules;
 pub mod single;
 pub mod state;

@@ -1,10 +1,11 @@
 //! Recovery regions: each cell against the protocol flown alone, the alpha axis against
 //! the envelope, the two planes against each other, and the grids refused.
 
+use f8_plant::env::ControllerPolicy;
 use f8_plant::protocol::run;
 use f8_plant::{
-    classical, envelope, region, Axis, Criterion, EnvSpec, EnvelopeOptions, GarrardJordan, Linear,
-    Plane, RegionError, RegionOptions,
+    classical, envelope, region, region_of, Axis, Criterion, EnvSpec, EnvelopeOptions,
+    GarrardJordan, Linear, Plane, RegionError, RegionOptions,
 };
 
 fn options(plane: Plane, alpha0_deg: Axis, second: Axis) -> RegionOptions {
@@ -239,4 +240,20 @@ fn bad_grids_are_refused_naming_the_value() {
     for plane in Plane::ALL {
         assert_eq!(Plane::from_name(plane.name()), Ok(plane));
     }
+}
+
+#[test]
+fn commands_split_over_the_threads_are_the_serial_ones() {
+    let spec = EnvSpec::default();
+    let law = GarrardJordan::third_order();
+    // 2,601 starts: three chunks of commands.
+    let o = options(
+        Plane::AlphaTheta,
+        Axis::new(15.0, 45.0, 0.6),
+        Axis::new(-40.0, 40.0, 1.6),
+    );
+    assert_eq!(o.alpha0_deg.points() * o.second.points(), 2601);
+    let serial = region_of(&spec, &mut ControllerPolicy(&law), &o).unwrap();
+    assert_eq!(region(&spec, &law, &o), serial);
+    assert!(serial.count(Criterion::Strict) > 0);
 }
