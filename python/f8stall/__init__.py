@@ -1,7 +1,8 @@
 """f8stall: the F-8 Crusader stall-recovery benchmark.
 
 ``import f8stall`` registers every built-in spec as a Gymnasium id (``F8Stall-v0``,
-``F8StallFull-v0``, ``F8StallLag-v0``); ``gymnasium.make("f8stall:F8Stall-v0")``
+``F8StallFull-v0``, ``F8StallLag-v0``, and the robustness suite's ``F8StallRobust-v0``
+and ``F8StallFault-v0``); ``gymnasium.make("f8stall:F8Stall-v0")``
 imports it on its own.
 """
 
@@ -21,6 +22,7 @@ from f8stall.policies import (
 )
 from f8stall.protocol import envelope, run_protocol, run_protocols, simulate
 from f8stall.region import recovery_region
+from f8stall.robust import recovery_probability, robust_envelope
 from f8stall.vector import F8StallVectorEnv
 
 
@@ -60,6 +62,8 @@ __all__ = [
     "envelope",
     "load_policy",
     "recovery_region",
+    "recovery_probability",
+    "robust_envelope",
     "register_envs",
     "run_protocol",
     "run_protocols",

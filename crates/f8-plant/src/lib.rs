@@ -19,6 +19,7 @@ pub mod protocol;
 pub mod region;
 pub mod report;
 mod rk4;
+pub mod robust;
 mod sine;
 pub mod spec;
 

@@ -10,5 +10,6 @@ mod env;
 mod lqr;
 mod protocol;
 mod region;
+mod robust;
 mod spec;
 mod step;
