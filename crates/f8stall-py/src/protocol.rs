@@ -3,7 +3,7 @@
 //! SB3-style `predict` through the same batched flights, its actions from the
 //! observations the env shows.
 
-use f8_plant::env::{fly_batch, BatchPolicy, ControllerPolicy, FlyError, PolicyInput};
+use f8_plant::env::{fly_batch_seeded, BatchPolicy, ControllerPolicy, FlyError, PolicyInput};
 use f8_plant::{Criterion, EnvelopeOptions, PlantState};
 use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::PyValueError;
@@ -111,22 +111,47 @@ fn initial_states(spec: &Spec, states: Vec<Vec<f64>>) -> PyResult<Vec<PlantState
 }
 
 /// The protocol's metrics and `return` for `policy` (a `NativeController` or any
-/// object with `predict`) from each of `states`: a list of dicts.
+/// object with `predict`) from each of `states`: a list of dicts. `seeds`: flight k
+/// on the plant of episode seed `seeds[k]` (a spec with robustness tables; all 0 when
+/// None).
 #[pyfunction]
+#[pyo3(signature = (spec, policy, states, seeds = None))]
 pub fn run_protocol<'py>(
     py: Python<'py>,
     spec: &Spec,
     policy: &Bound<'py, PyAny>,
     states: Vec<Vec<f64>>,
+    seeds: Option<Vec<u64>>,
 ) -> PyResult<Bound<'py, PyList>> {
+    let seeds = seeds.unwrap_or_default();
+    if !seeds.is_empty() && seeds.len() != states.len() {
+        return Err(PyValueError::new_err(format!(
+            "{} seeds for {} states: one each, or none",
+            seeds.len(),
+            states.len()
+        )));
+    }
     let initial = initial_states(spec, states)?;
     let flights = if let Ok(c) = policy.cast::<NativeController>() {
         let c = c.get().clone();
         let spec = &spec.inner;
-        py.detach(|| fly_batch(spec, &initial, &mut ControllerPolicy(c.controller())))
-            .map_err(never)?
+        py.detach(|| {
+            fly_batch_seeded(
+                spec,
+                &initial,
+                &seeds,
+                &mut ControllerPolicy(c.controller()),
+            )
+        })
+        .map_err(never)?
     } else {
-        fly_batch(&spec.inner, &initial, &mut PyPolicy::new(policy.clone())?).map_err(fly_error)?
+        fly_batch_seeded(
+            &spec.inner,
+            &initial,
+            &seeds,
+            &mut PyPolicy::new(policy.clone())?,
+        )
+        .map_err(fly_error)?
     };
     let out = PyList::empty(py);
     for f in &flights {

@@ -101,18 +101,31 @@ def replay_open_loop(spec: Any, alpha0_deg: float, elevator_rad: Any) -> dict[st
 
 
 def replay_open_loops(
-    spec: Any, alpha0_deg: Sequence[float], elevator_rad: Sequence[Any]
+    spec: Any,
+    alpha0_deg: Sequence[float],
+    elevator_rad: Sequence[Any],
+    seeds: Sequence[int] | None = None,
 ) -> list[dict[str, Any]]:
-    """``replay_open_loop`` of each (alpha0, command sequence), flown as one batch."""
+    """``replay_open_loop`` of each (alpha0, command sequence), flown as one batch;
+    on a spec with robustness tables flight k on the plant of episode seed
+    ``seeds[k]`` (``f8stall.robust.plant_seeds``)."""
     from f8stall import _native
 
     if len(alpha0_deg) != len(elevator_rad):
         raise ValueError(
             f"{len(alpha0_deg)} alpha0s for {len(elevator_rad)} command sequences: one each"
         )
+    if len(alpha0_deg) > _FLIGHT_BLOCK:
+        # The crate flies larger batches block by block, and the playback's rows and
+        # step count span one block.
+        raise ValueError(f"{len(alpha0_deg)} flights: at most {_FLIGHT_BLOCK} in one replay")
     policy = _OpenLoops(elevator_rad, spec.elevator_limit_deg)
     initial = [[math.radians(a), 0.0, 0.0] for a in alpha0_deg]
-    return [dict(m) for m in _native.run_protocol(spec, policy, initial)]
+    flights = _native.run_protocol(spec, policy, initial, None if seeds is None else list(seeds))
+    return [dict(m) for m in flights]
+
+
+_FLIGHT_BLOCK = 4096  # f8_plant::env::fly::FLIGHT_BLOCK
 
 
 class _OpenLoops:
