@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import json
 import math
 import sys
 import time
@@ -36,11 +37,9 @@ from f8stall.region import SECOND_AXIS
 PLANES = ("alpha_q", "alpha_theta")
 CRITERIA = ("strict", "practical", "no_departure")
 LABELS = {"alpha_q": "q0 (deg/s), theta0 = 0", "alpha_theta": "theta0 (deg), q0 = 0"}
-# The rows the optimal boundary is solved for (q0 deg/s, theta0 deg).
-BOUNDARY_ROWS = {
-    "alpha_q": (-20.0, -10.0, 0.0, 10.0, 20.0),
-    "alpha_theta": (-40.0, -20.0, 0.0, 20.0, 40.0),
-}
+# The rows the optimal boundary is solved for (q0 deg/s, theta0 deg); the row through
+# trim is the reference's own limit (results/optimal.json).
+BOUNDARY_ROWS = {"alpha_q": (-20.0, -10.0, 10.0, 20.0), "alpha_theta": (-40.0, -20.0, 20.0, 40.0)}
 BOUNDARY_RESOLUTION_DEG = 0.05
 
 
@@ -67,6 +66,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         action="store_true",
         help="solve the optimal boundary (CasADi) into <out>/region-boundary.csv first "
         "(else the figures draw the one there, if any)",
+    )
+    p.add_argument(
+        "--optimal",
+        type=Path,
+        default=ROOT / "results" / "optimal.json",
+        help="the reference's optimum: its feasibility limit is the row through trim",
     )
     p.add_argument(
         "--figures-only", action="store_true", help="no flights: the figures from <out>/regions.npz"
@@ -216,6 +221,22 @@ def solve_boundary(rows: dict[str, tuple[float, ...]] = BOUNDARY_ROWS) -> list[d
     return points
 
 
+def trim_points(optimal: Path) -> list[dict]:
+    """The row through trim on both planes: the reference's feasibility limit."""
+    limit = json.loads(optimal.read_text())["feasibility_limit"]
+    return [
+        {
+            "plane": plane,
+            "axis": SECOND_AXIS[plane],
+            "value": 0.0,
+            "alpha0_limit_deg": limit["alpha0_deg"],
+            "status": limit.get("max_alpha0_status", f"from {optimal.name}"),
+            "solve_s": limit["solve_s"],
+        }
+        for plane in PLANES
+    ]
+
+
 def read_boundary(path: Path) -> list[dict]:
     if not path.is_file():
         return []
@@ -325,7 +346,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     args = parse_args(argv)
     boundary_path = args.out / "region-boundary.csv"
     if args.solve_boundary:
-        boundary = solve_boundary()
+        boundary = solve_boundary() + trim_points(args.optimal)
+        boundary.sort(key=lambda b: (PLANES.index(b["plane"]), b["value"]))
         columns = ["plane", "axis", "value", "alpha0_limit_deg", "status", "solve_s"]
         write_text_atomically(boundary_path, csv_text(boundary, columns))
         print(f"wrote {boundary_path}")
