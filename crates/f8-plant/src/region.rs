@@ -7,12 +7,12 @@
 //! envelope's criteria it meets. Native controllers and Python policies share it, as
 //! they share the envelope.
 
+use std::convert::Infallible;
+
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::controller::Controller;
-use std::convert::Infallible;
-
 use crate::env::fly::{fly_batch, BatchPolicy, FlyError, PolicyInput};
 use crate::env::pool;
 use crate::envelope::Criterion;
