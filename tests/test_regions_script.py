@@ -76,3 +76,31 @@ def test_bad_arguments_are_named(tmp_path, capsys):
     with pytest.raises(SystemExit):
         regions.parse_args(["--ac-policy", str(tmp_path / "none.json")])
     assert "none.json" in capsys.readouterr().err
+
+
+def test_the_committed_maps_are_todays_flights_and_stay_inside_the_optimal_boundary():
+    names, maps = regions.load_maps(ROOT / "results" / "regions.npz")
+    assert names[:3] == ["linear (LQR)", "2nd order", "3rd order"]
+    stored = maps[("3rd order", "alpha_q")]
+    # Every 20th row of the committed grid, flown again by today's build.
+    rows = stored["q0_deg_s"][::20]
+    for q0 in rows:
+        again = f8stall.recovery_region(
+            f8stall.GarrardJordanPolicy(3),
+            alpha0_deg=(0.0, 45.0, 0.25),
+            q0_deg_s=(float(q0), float(q0), 0.25),
+        )
+        i = list(stored["q0_deg_s"]).index(q0)
+        for c in ("strict", "practical", "no_departure", "diverged"):
+            np.testing.assert_array_equal(again[c][0], stored[c][i], err_msg=f"{c} q0 {q0}")
+    # Beyond the optimal limit of a solved row no command of the elevator reaches trim
+    # inside the box, so no controller recovers there; in the committed maps none even
+    # avoids departure there.
+    boundary = regions.read_boundary(ROOT / "results" / "region-boundary.csv")
+    assert len(boundary) == 10
+    for b in boundary:
+        for name in names:
+            r = maps[(name, b["plane"])]
+            row = list(r[b["axis"]]).index(b["value"])
+            beyond = r["alpha0_deg"] > b["alpha0_limit_deg"]
+            assert not r["no_departure"][row, beyond].any(), (name, b)
