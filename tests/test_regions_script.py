@@ -104,3 +104,15 @@ def test_the_committed_maps_are_todays_flights_and_stay_inside_the_optimal_bound
             row = list(r[b["axis"]]).index(b["value"])
             beyond = r["alpha0_deg"] > b["alpha0_limit_deg"]
             assert not r["no_departure"][row, beyond].any(), (name, b)
+
+
+@pytest.mark.slow
+def test_a_boundary_row_solves_again_to_the_committed_limit():
+    """CasADi/IPOPT: the row q0 = -10 deg/s of results/region-boundary.csv."""
+    [point] = regions.solve_boundary({"alpha_q": (-10.0,)})
+    committed = {
+        (b["plane"], b["value"]): b
+        for b in regions.read_boundary(ROOT / "results" / "region-boundary.csv")
+    }
+    assert point["status"] == "Solve_Succeeded"
+    assert point["alpha0_limit_deg"] == committed[("alpha_q", -10.0)]["alpha0_limit_deg"]
