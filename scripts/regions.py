@@ -31,6 +31,7 @@ import numpy as np
 from common import ROOT, write_atomically, write_text_atomically
 
 import f8stall
+from f8stall.compare.robustness import best_agents
 from f8stall.compare.tables import csv_text
 from f8stall.region import SECOND_AXIS
 
@@ -92,19 +93,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 # ---------------------------------------------------------------------------------------
 # 2. The controllers: the laws, the critic, the best SB3 agent of each algorithm
 # ---------------------------------------------------------------------------------------
-def best_agents(envelopes: Path) -> list[str]:
-    """The agent folder of each algorithm's best seed in ``envelopes.csv``."""
-    best: dict[str, tuple[tuple[float, ...], str]] = {}
-    with open(envelopes, newline="") as f:
-        for row in csv.DictReader(f):
-            if not row["agent_path"]:
-                continue
-            key = tuple(float(row[f"envelope_{c}_deg"]) for c in ("practical", "no_departure"))
-            if row["algorithm"] not in best or key > best[row["algorithm"]][0]:
-                best[row["algorithm"]] = (key, row["agent_path"])
-    return [path for _, path in best.values()]
-
-
 def controllers(args: argparse.Namespace) -> list[tuple[str, str, object]]:
     """(name, algorithm, policy) of each controller."""
     out: list[tuple[str, str, object]] = [
@@ -120,7 +108,7 @@ def controllers(args: argparse.Namespace) -> list[tuple[str, str, object]]:
         from f8stall.sb3 import load_agent
 
         torch.set_num_threads(1)  # 2 shared cores: torch's pool only costs here
-        for path in best_agents(args.envelopes):
+        for path in best_agents(args.envelopes).values():
             agent = load_agent(ROOT / path)
             name = f"{'CrossQ' if agent.algo == 'crossq' else agent.algo.upper()} seed {agent.seed}"
             out.append((name, agent.algo, agent))
