@@ -423,6 +423,36 @@ mod tests {
         );
     }
 
+    /// The per-spec configurations (`configs/ac-<id>.toml`) parse, name a built-in spec
+    /// and differ from the defaults (else the default would serve).
+    #[test]
+    fn the_per_spec_configs_parse_and_are_not_the_default() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let mut seen = vec![];
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            let Some(id) = name
+                .strip_prefix("ac-")
+                .and_then(|n| n.strip_suffix(".toml"))
+            else {
+                continue;
+            };
+            if id == "train" {
+                continue;
+            }
+            assert!(
+                f8_plant::EnvSpec::builtin(id).is_ok(),
+                "{name}: not a built-in spec id"
+            );
+            let config = TrainConfig::from_path(&path).unwrap();
+            assert_ne!(config, TrainConfig::default(), "{name}");
+            seen.push(id.to_string());
+        }
+        seen.sort();
+        assert_eq!(seen, ["F8Stall-v0", "F8StallFull-v0", "F8StallLag-v0"]);
+    }
+
     #[test]
     fn bad_values_and_unknown_keys_are_named() {
         let err = |text: &str| TrainConfig::from_toml_str(text).unwrap_err();
