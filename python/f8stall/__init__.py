@@ -21,6 +21,7 @@ from f8stall.policies import (
     load_policy,
 )
 from f8stall.protocol import envelope, run_protocol, run_protocols, simulate
+from f8stall.region import recovery_region
 from f8stall.robust import recovery_probability, robust_envelope
 from f8stall.vector import F8StallVectorEnv
 
@@ -60,6 +61,7 @@ __all__ = [
     "classical_policies",
     "envelope",
     "load_policy",
+    "recovery_region",
     "recovery_probability",
     "robust_envelope",
     "register_envs",

@@ -20,6 +20,7 @@ __all__ = [
     "builtin_spec_ids",
     "envelope",
     "load_policy",
+    "recovery_region",
     "robust_envelope",
     "run_protocol",
     "simulate",
@@ -168,7 +169,9 @@ class NativeController:
     def command(self, state: list[float]) -> float: ...
     def actions(self, obs: np.ndarray, elevator_limit_rad: float) -> npt.NDArray[np.float32]: ...
 
-def run_protocol(spec: Spec, policy: Any, states: list[list[float]]) -> list[ProtocolResult]: ...
+def run_protocol(
+    spec: Spec, policy: Any, states: list[list[float]], seeds: list[int] | None = None
+) -> list[ProtocolResult]: ...
 def simulate(
     spec: Spec, controller: NativeController, state: list[float]
 ) -> tuple[dict[str, Any], dict[str, npt.NDArray[np.float64]]]: ...
@@ -180,6 +183,13 @@ def envelope(
     resolution_deg: float = 0.01,
     criterion: str = "strict",
 ) -> EnvelopeResult: ...
+def recovery_region(
+    spec: Spec,
+    policy: Any,
+    plane: str = "alpha_q",
+    alpha0_deg: tuple[float, float, float] | None = None,
+    second: tuple[float, float, float] | None = None,
+) -> dict[str, Any]: ...
 def robust_envelope(
     spec: Spec,
     policy: Any,

@@ -9,6 +9,7 @@ mod dynamics;
 mod env;
 mod lqr;
 mod protocol;
+mod region;
 mod robust;
 mod spec;
 mod step;
