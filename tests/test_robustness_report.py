@@ -144,7 +144,7 @@ def test_best_agents_takes_the_best_practical_envelope_then_no_departure(tmp_pat
         (["--seed", "-1"], "--seed -1"),
         (["--env-ids", "F8StallNope-v0"], "F8StallNope-v0"),
         (["--ac-policy", "/nonexistent/policy.json"], "/nonexistent/policy.json"),
-        (["--optimal", "/nonexistent/optimal.json"], "/nonexistent/optimal.json"),
+        (["--quick", "--optimal", "/nonexistent/optimal.json"], "/nonexistent/optimal.json"),
     ],
 )
 def test_bad_arguments_are_named(argv, message, capsys):
