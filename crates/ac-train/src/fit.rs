@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::limits::{ADAM_BATCH_SIZE, FIT_ITERATIONS};
 use crate::config::ConfigError;
+use crate::gram::{self, RowMajor};
 use crate::net::Network;
 
 /// Inputs and targets, sample-major.
@@ -187,13 +188,13 @@ pub fn fit<R: Rng + ?Sized>(
     }
 }
 
-/// `J^T J` and `J^T r` of the scaled residuals (one matrix product: the blocked kernel
-/// of nalgebra is several times faster than accumulating row by row).
+/// `J^T J` and `J^T r` of the scaled residuals, bit for bit nalgebra's `tr_mul` of
+/// the column-major Jacobian (see [`crate::gram`]: the same sums, blocked).
 fn normal_equations(net: &Network, data: &Dataset) -> (DMatrix<f64>, DVector<f64>) {
     let p = net.parameters();
     let rows = data.len() * data.n_out;
-    let mut jacobian = DMatrix::<f64>::zeros(rows, p);
-    let mut residual = DVector::<f64>::zeros(rows);
+    let mut jacobian = RowMajor::zeros(rows, p);
+    let mut residual = vec![0.0; rows];
     let prepared = net.prepare_weights();
     for i in 0..data.len() {
         let (y, jac) = prepared.forward_with_weight_jacobian(data.input(i));
@@ -201,12 +202,12 @@ fn normal_equations(net: &Network, data: &Dataset) -> (DMatrix<f64>, DVector<f64
             let s = net.output_scale[k];
             let r = i * data.n_out + k;
             residual[r] = (y[k] - data.target(i)[k]) / s;
-            for (a, v) in jac[k * p..(k + 1) * p].iter().enumerate() {
-                jacobian[(r, a)] = v / s;
+            for (out, v) in jacobian.row_mut(r).iter_mut().zip(&jac[k * p..(k + 1) * p]) {
+                *out = v / s;
             }
         }
     }
-    (jacobian.tr_mul(&jacobian), jacobian.tr_mul(&residual))
+    (gram::jtj(&jacobian), gram::jtr(&jacobian, &residual))
 }
 
 fn levenberg_marquardt(

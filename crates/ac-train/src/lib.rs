@@ -23,6 +23,7 @@ pub mod config;
 pub mod dhp;
 pub mod fit;
 mod fixed;
+mod gram;
 pub mod laws;
 pub mod net;
 pub mod policy;
