@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::limits::{ADAM_BATCH_SIZE, FIT_ITERATIONS};
 use crate::config::ConfigError;
-use crate::gram::{self, RowMajor};
+use crate::gram::{self, Packed};
 use crate::net::Network;
 
 /// Inputs and targets, sample-major.
@@ -193,7 +193,7 @@ pub fn fit<R: Rng + ?Sized>(
 fn normal_equations(net: &Network, data: &Dataset) -> (DMatrix<f64>, DVector<f64>) {
     let p = net.parameters();
     let rows = data.len() * data.n_out;
-    let mut jacobian = RowMajor::zeros(rows, p);
+    let mut jacobian = Packed::zeros(rows, p);
     let mut residual = vec![0.0; rows];
     let prepared = net.prepare_weights();
     for i in 0..data.len() {
@@ -202,8 +202,8 @@ fn normal_equations(net: &Network, data: &Dataset) -> (DMatrix<f64>, DVector<f64
             let s = net.output_scale[k];
             let r = i * data.n_out + k;
             residual[r] = (y[k] - data.target(i)[k]) / s;
-            for (out, v) in jacobian.row_mut(r).iter_mut().zip(&jac[k * p..(k + 1) * p]) {
-                *out = v / s;
+            for (a, v) in jac[k * p..(k + 1) * p].iter().enumerate() {
+                jacobian.set(r, a, v / s);
             }
         }
     }
