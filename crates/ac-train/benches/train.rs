@@ -4,8 +4,15 @@
 //! `cargo bench -p ac-train --bench train`. `train_default` is what
 //! `ac-train train --out p.json` does (LQR pre-training and every cycle, checkpoint
 //! writes aside), on the paper's spec with seed 0.
+//!
+//! Beside another build, in the same run: `AC_TRAIN_BASELINE=/path/to/its/ac-train
+//! cargo bench -p ac-train --bench train -- binary` times `ac-train train --out p.json`
+//! of that binary (`binary/baseline`) and of this build's (`binary/this`), and checks
+//! that the two policy files are the same bytes.
 
 use std::hint::black_box;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use ac_train::dhp::ActionLaw;
@@ -29,6 +36,42 @@ fn train(c: &mut Criterion) {
             black_box(t.training.cycles_done)
         })
     });
+    group.finish();
+}
+
+/// `ac-train train --out DIR/p.json` of `binary`: the file's bytes.
+fn train_with(binary: &Path, dir: &Path) -> Vec<u8> {
+    let out = dir.join("p.json");
+    let _ = std::fs::remove_file(&out);
+    let status = Command::new(binary)
+        .args(["train", "--out"])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .expect("the ac-train binary runs");
+    assert!(status.success(), "{}: {status}", binary.display());
+    std::fs::read(&out).expect("a finished run writes its policy")
+}
+
+fn binary(c: &mut Criterion) {
+    let Some(baseline) = std::env::var_os("AC_TRAIN_BASELINE").map(PathBuf::from) else {
+        return;
+    };
+    let this = PathBuf::from(env!("CARGO_BIN_EXE_ac-train"));
+    let dir = tempfile::tempdir().unwrap();
+    assert_eq!(
+        train_with(&baseline, dir.path()),
+        train_with(&this, dir.path()),
+        "the baseline and this build train different policies"
+    );
+    let mut group = c.benchmark_group("binary");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(60));
+    for (name, path) in [("baseline", &baseline), ("this", &this)] {
+        group.bench_function(name, |b| b.iter(|| train_with(path, dir.path())));
+    }
     group.finish();
 }
 
@@ -66,5 +109,5 @@ fn command(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, train, command);
+criterion_group!(benches, binary, train, command);
 criterion_main!(benches);
