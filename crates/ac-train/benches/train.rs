@@ -96,15 +96,25 @@ fn command(c: &mut Criterion) {
         b.iter(|| general.preclip(black_box(&x)).clamp(-limit_rad, limit_rad))
     });
     group.bench_function("third_order", |b| b.iter(|| third.command(black_box(&x))));
+    // The floor of the same bits: the action network's 8 hidden units are 8 calls of the
+    // platform's tanh (libm), whatever else the command saves.
+    let z = [0.1, -0.4, 0.7, -1.2, 0.3, -0.05, 0.9, -0.6];
+    group.bench_function("tanh_x8", |b| {
+        b.iter(|| black_box(z).map(f64::tanh).iter().sum::<f64>())
+    });
     group.finish();
 
-    // One flown protocol run (30 s from alpha0 = 30 deg, the report's cost quadratures).
+    // One flown protocol run from alpha0 = 20 deg, which both recover from
+    // (30 s of 0.01 s steps with the report's cost quadratures).
+    for controller in [&policy as &dyn Controller, &third] {
+        assert!(run_from_alpha(&spec, controller, 20.0).recovered);
+    }
     let mut group = c.benchmark_group("protocol");
     group.bench_function("adaptive_critic", |b| {
-        b.iter(|| run_from_alpha(&spec, &policy, black_box(30.0)))
+        b.iter(|| run_from_alpha(&spec, &policy, black_box(20.0)))
     });
     group.bench_function("third_order", |b| {
-        b.iter(|| run_from_alpha(&spec, &third, black_box(30.0)))
+        b.iter(|| run_from_alpha(&spec, &third, black_box(20.0)))
     });
     group.finish();
 }
