@@ -4,8 +4,15 @@
 //! `cargo bench -p ac-train --bench train`. `train_default` is what
 //! `ac-train train --out p.json` does (LQR pre-training and every cycle, checkpoint
 //! writes aside), on the paper's spec with seed 0.
+//!
+//! Beside another build, in the same run: `AC_TRAIN_BASELINE=/path/to/its/ac-train
+//! cargo bench -p ac-train --bench train -- binary` times `ac-train train --out p.json`
+//! of that binary (`binary/baseline`) and of this build's (`binary/this`), and checks
+//! that the two policy files are the same bytes.
 
 use std::hint::black_box;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use ac_train::dhp::ActionLaw;
@@ -32,6 +39,42 @@ fn train(c: &mut Criterion) {
     group.finish();
 }
 
+/// `ac-train train --out DIR/p.json` of `binary`: the file's bytes.
+fn train_with(binary: &Path, dir: &Path) -> Vec<u8> {
+    let out = dir.join("p.json");
+    let _ = std::fs::remove_file(&out);
+    let status = Command::new(binary)
+        .args(["train", "--out"])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .expect("the ac-train binary runs");
+    assert!(status.success(), "{}: {status}", binary.display());
+    std::fs::read(&out).expect("a finished run writes its policy")
+}
+
+fn binary(c: &mut Criterion) {
+    let Some(baseline) = std::env::var_os("AC_TRAIN_BASELINE").map(PathBuf::from) else {
+        return;
+    };
+    let this = PathBuf::from(env!("CARGO_BIN_EXE_ac-train"));
+    let dir = tempfile::tempdir().unwrap();
+    assert_eq!(
+        train_with(&baseline, dir.path()),
+        train_with(&this, dir.path()),
+        "the baseline and this build train different policies"
+    );
+    let mut group = c.benchmark_group("binary");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(60));
+    for (name, path) in [("baseline", &baseline), ("this", &this)] {
+        group.bench_function(name, |b| b.iter(|| train_with(path, dir.path())));
+    }
+    group.finish();
+}
+
 fn command(c: &mut Criterion) {
     let spec = EnvSpec::default();
     let mut small = TrainConfig::default();
@@ -53,18 +96,28 @@ fn command(c: &mut Criterion) {
         b.iter(|| general.preclip(black_box(&x)).clamp(-limit_rad, limit_rad))
     });
     group.bench_function("third_order", |b| b.iter(|| third.command(black_box(&x))));
+    // The floor of the same bits: the action network's 8 hidden units are 8 calls of the
+    // platform's tanh (libm), whatever else the command saves.
+    let z = [0.1, -0.4, 0.7, -1.2, 0.3, -0.05, 0.9, -0.6];
+    group.bench_function("tanh_x8", |b| {
+        b.iter(|| black_box(z).map(f64::tanh).iter().sum::<f64>())
+    });
     group.finish();
 
-    // One flown protocol run (30 s from alpha0 = 30 deg, the report's cost quadratures).
+    // One flown protocol run from alpha0 = 20 deg, which both recover from
+    // (30 s of 0.01 s steps with the report's cost quadratures).
+    for controller in [&policy as &dyn Controller, &third] {
+        assert!(run_from_alpha(&spec, controller, 20.0).recovered);
+    }
     let mut group = c.benchmark_group("protocol");
     group.bench_function("adaptive_critic", |b| {
-        b.iter(|| run_from_alpha(&spec, &policy, black_box(30.0)))
+        b.iter(|| run_from_alpha(&spec, &policy, black_box(20.0)))
     });
     group.bench_function("third_order", |b| {
-        b.iter(|| run_from_alpha(&spec, &third, black_box(30.0)))
+        b.iter(|| run_from_alpha(&spec, &third, black_box(20.0)))
     });
     group.finish();
 }
 
-criterion_group!(benches, train, command);
+criterion_group!(benches, binary, train, command);
 criterion_main!(benches);
