@@ -106,6 +106,19 @@ def simulate(
     return _native.simulate(spec, native, _initial(spec, alpha0_deg, state))
 
 
+def check_search_options(max_alpha0_deg: Any, scan_step_deg: Any, resolution_deg: Any) -> None:
+    """The envelope search's numbers are finite numbers (the crate checks the rest)."""
+    for key, v in (
+        ("max_alpha0_deg", max_alpha0_deg),
+        ("scan_step_deg", scan_step_deg),
+        ("resolution_deg", resolution_deg),
+    ):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.number)):
+            raise ValueError(f"{key}={v!r}: must be a number (deg)")
+        if not math.isfinite(float(v)):
+            raise ValueError(f"{key}={v!r}: must be a positive finite number")
+
+
 def envelope(
     policy: Any,
     *,
@@ -131,15 +144,7 @@ def envelope(
     (``decision_kwargs``); the horizon is the spec's in plant time either way.
     """
     spec = make_spec(env_id, decision_kwargs(policy, env_kwargs))
-    for key, v in (
-        ("max_alpha0_deg", max_alpha0_deg),
-        ("scan_step_deg", scan_step_deg),
-        ("resolution_deg", resolution_deg),
-    ):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.number)):
-            raise ValueError(f"{key}={v!r}: must be a number (deg)")
-        if not math.isfinite(float(v)):
-            raise ValueError(f"{key}={v!r}: must be a positive finite number")
+    check_search_options(max_alpha0_deg, scan_step_deg, resolution_deg)
     return _native.envelope(  # type: ignore[return-value]
         spec,
         _flown(policy),

@@ -9,7 +9,6 @@ SB3-style ``predict`` through the same batched flights of the vector core.
 
 from __future__ import annotations
 
-import math
 from typing import Any, Literal
 
 import numpy as np
@@ -18,7 +17,7 @@ from gymnasium.utils import seeding
 from f8stall import _native
 from f8stall._initial import draw_episode
 from f8stall._spec import make_spec
-from f8stall.protocol import _flown, decision_kwargs
+from f8stall.protocol import _flown, check_search_options, decision_kwargs
 
 #: Under sensor noise and turbulence no flight stays within the strict 0.1 deg of
 #: trim, so the robust scores take the 1 deg band or the stall angle.
@@ -67,15 +66,7 @@ def robust_envelope(
         raise ValueError(f"plants={plants!r}: must be a positive integer")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed={seed!r}: must be a non-negative integer")
-    for key, v in (
-        ("max_alpha0_deg", max_alpha0_deg),
-        ("scan_step_deg", scan_step_deg),
-        ("resolution_deg", resolution_deg),
-    ):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.number)):
-            raise ValueError(f"{key}={v!r}: must be a number (deg)")
-        if not math.isfinite(float(v)):
-            raise ValueError(f"{key}={v!r}: must be a positive finite number")
+    check_search_options(max_alpha0_deg, scan_step_deg, resolution_deg)
     spec = make_spec(env_id, decision_kwargs(policy, env_kwargs))
     seeds = plant_seeds(spec, int(plants), int(seed))
     result = _native.robust_envelope(

@@ -186,6 +186,24 @@ pub fn simulate<'py>(
     Ok((metrics_dict(py, &m)?, h))
 }
 
+/// The envelope search's options, checked against `spec`.
+fn search_options(
+    spec: &Spec,
+    max_alpha0_deg: f64,
+    scan_step_deg: f64,
+    resolution_deg: f64,
+    criterion: &str,
+) -> PyResult<EnvelopeOptions> {
+    let options = EnvelopeOptions {
+        max_alpha0_deg,
+        scan_step_deg,
+        resolution_deg,
+        criterion: Criterion::from_name(criterion).map_err(envelope_error)?,
+    };
+    options.validate(&spec.inner).map_err(envelope_error)?;
+    Ok(options)
+}
+
 /// The recovery envelope (see `f8_plant::envelope_of`) of `policy` (a
 /// `NativeController` or any object with `predict`) under `criterion` ("strict",
 /// "practical" or "no_departure"): `{alpha0_deg, first_failure_deg, islands_deg,
@@ -201,13 +219,13 @@ pub fn envelope<'py>(
     resolution_deg: f64,
     criterion: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let options = EnvelopeOptions {
+    let options = search_options(
+        spec,
         max_alpha0_deg,
         scan_step_deg,
         resolution_deg,
-        criterion: Criterion::from_name(criterion).map_err(envelope_error)?,
-    };
-    options.validate(&spec.inner).map_err(envelope_error)?;
+        criterion,
+    )?;
     let e = if let Ok(c) = policy.cast::<NativeController>() {
         let c = c.get().clone();
         let s = &spec.inner;
@@ -241,13 +259,13 @@ pub fn robust_envelope<'py>(
     resolution_deg: f64,
     criterion: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let options = EnvelopeOptions {
+    let options = search_options(
+        spec,
         max_alpha0_deg,
         scan_step_deg,
         resolution_deg,
-        criterion: Criterion::from_name(criterion).map_err(envelope_error)?,
-    };
-    options.validate(&spec.inner).map_err(envelope_error)?;
+        criterion,
+    )?;
     let s = &spec.inner;
     let r = if let Ok(c) = policy.cast::<NativeController>() {
         let c = c.get().clone();
