@@ -10,7 +10,7 @@ use nalgebra::{Matrix4, SMatrix, Vector3, Vector4};
 
 use crate::elevator::{Elevator, Lag};
 use crate::isa::avx2_dispatched;
-use crate::model::Model;
+use crate::model::{Coefficients, Model};
 use crate::rk4::{self, Disturbed, Dynamics, Z};
 
 /// Evaluates `$body` with the consts `$full` (the full model) and `$lag` (the lagged
@@ -175,22 +175,27 @@ impl Plant {
         (z, cost, altitude)
     }
 
-    /// `step` of a drawn plant in its air (`robust::World`): the dynamics' own
-    /// coefficients, gust and elevator effectiveness, and the actuator's lag (its
-    /// rate limit may have failed).
+    /// `step` of a drawn plant in its air (`robust::World`): its own coefficients,
+    /// gust (`w_g / V`) and elevator effectiveness, and the actuator's lag (its rate
+    /// limit may have failed). `robust::lanes` is this over many plants at once.
     pub(crate) fn step_disturbed(
         &self,
-        dynamics: Disturbed,
+        coefficients: &Coefficients,
+        gust_rad: f64,
+        effectiveness: f64,
         lag: Lag,
         state: &PlantState,
         command_rad: f64,
     ) -> StepOutput {
         let c = self.elevator.saturate(command_rad);
-        let (z, cost, altitude_change_m) = if self.elevator.has_lag() {
-            self.interval_with::<Disturbed, true, true>(dynamics, lag, state, c)
-        } else {
-            self.interval_with::<Disturbed, false, true>(dynamics, lag, state, c)
-        };
+        let (z, cost, altitude_change_m) = by_kind!(self, |FULL, LAG| {
+            let dynamics = Disturbed::<FULL> {
+                coefficients: *coefficients,
+                gust_rad,
+                effectiveness,
+            };
+            self.interval_with::<Disturbed<FULL>, LAG, true>(dynamics, lag, state, c)
+        });
         StepOutput {
             state: PlantState::from(z),
             cost,

@@ -41,19 +41,20 @@ impl<const FULL: bool> Dynamics for Nominal<FULL> {
 
 /// A drawn plant in its air: perturbed coefficients; the aerodynamic terms see the
 /// angle of attack plus the gust's `w_g / V` and the deflection scaled by the
-/// elevator's effectiveness.
+/// elevator's effectiveness (`FULL`: the terms in u). The single env's drawn plant
+/// and the vector env's lanes of them (`robust::lanes`) step through this one type.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct Disturbed {
-    pub model: Model,
+pub(crate) struct Disturbed<const FULL: bool> {
     pub coefficients: Coefficients,
     pub gust_rad: f64,
     pub effectiveness: f64,
 }
 
-impl Dynamics for Disturbed {
+impl<const FULL: bool> Dynamics for Disturbed<FULL> {
     #[inline(always)]
     fn derivative(&self, z: &Z) -> (f64, f64, f64) {
-        self.model.derivative_with(
+        let model = if FULL { Model::Full } else { Model::Affine };
+        model.derivative_with(
             &self.coefficients,
             z[0] + self.gust_rad,
             z[1],

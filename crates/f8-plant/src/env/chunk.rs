@@ -10,6 +10,7 @@ use crate::env::tally::{one_if, Tallies, Tally};
 use crate::env::vector::Ending;
 use crate::isa::avx2_dispatched;
 use crate::plant::PlantState;
+use crate::robust::lanes::DrawnLanes;
 use crate::robust::World;
 
 /// What a chunk steps with: actions (a fraction of the limit, converted by the chunk's
@@ -55,6 +56,9 @@ pub(crate) struct Chunk {
     pub(crate) empty_queues: usize,
     /// Each sub-env's drawn plant, air and sensors: empty without robustness tables.
     pub(crate) worlds: Vec<World>,
+    /// The worlds' plants and air as the vectorised pass reads them (no lanes
+    /// without robustness tables).
+    pub(crate) lanes: DrawnLanes,
 }
 
 /// One chunk's share of a step's outputs.
@@ -131,6 +135,17 @@ impl Chunk {
                 Some(r) => vec![World::new(r, 0, &zero); m],
                 None => Vec::new(),
             },
+            lanes: {
+                let n = if rules.robust.is_some() { m } else { 0 };
+                let mut lanes = DrawnLanes::new(&rules.plant, n);
+                if let Some(r) = &rules.robust {
+                    let coefficients = r.draw(0).coefficients;
+                    for j in 0..m {
+                        lanes.set_coefficients(j, &coefficients);
+                    }
+                }
+                lanes
+            },
         }
     }
 
@@ -141,6 +156,8 @@ impl Chunk {
     pub(crate) fn reset_to(&mut self, rules: &Rules, j: usize, state: &PlantState, seed: u64) {
         if let Some(r) = &rules.robust {
             self.worlds[j] = World::new(r, seed, state);
+            self.lanes
+                .set_coefficients(j, &self.worlds[j].draw.coefficients);
         }
         self.batch.set(j, state);
         self.tallies.set(j, &rules.tally.start(&flat(state)));
@@ -180,21 +197,29 @@ impl Chunk {
         }
     }
 
-    /// One control interval of the drawn plants still flying, each through its own
-    /// `World` (the single env's arithmetic); the tail's command written back, since a
-    /// stuck elevator overrides it.
+    /// One control interval of the drawn plants still flying: per sub-env its fault
+    /// and gust (`World::prepare`, the random draws, in the single env's order), the
+    /// tail's command written back (a stuck elevator overrides it); then one
+    /// vectorised pass over all plants (those not flying are stepped too and given
+    /// their state back by the caller, as with the nominal kernel); then per sub-env
+    /// `World::record`.
     fn step_worlds(&mut self, rules: &Rules) {
         let robust = rules.robust.as_ref().expect("a chunk with worlds");
         for j in 0..self.len() {
             if self.flying[j] == 0.0 {
                 continue;
             }
-            let s = self.batch.get(j);
-            let (out, command) = self.worlds[j].interval(robust, &s, self.commands[j]);
-            self.batch.set(j, &out.state);
-            self.quad.cost[j] = out.cost;
-            self.quad.altitude_change_m[j] = out.altitude_change_m;
-            self.commands[j] = command;
+            let air = self.worlds[j].prepare(robust, self.batch.elevator[j], self.commands[j]);
+            self.lanes.set_air(j, &air);
+            self.commands[j] = air.command_rad;
+        }
+        self.lanes
+            .step(&mut self.batch, &self.commands, &mut self.quad);
+        for j in 0..self.len() {
+            if self.flying[j] == 0.0 {
+                continue;
+            }
+            self.worlds[j].record(robust, &self.batch.get(j));
         }
     }
 

@@ -5,14 +5,20 @@
 //!
 //! - [`rng`]: the episode's random streams;
 //! - [`dryden`]: the turbulence filter;
-//! - [`envelope`]: the recovery envelope over many drawn plants.
+//! - [`envelope`]: the recovery envelope over many drawn plants;
+//! - [`lanes`]: many drawn plants stepped in one vectorised pass.
 //!
 //! One `World` steps one episode; the single env and each sub-env of the vector env
-//! hold their own and call the same `World::interval`, so sub-env i stays bit for bit
-//! the single env seeded alike.
+//! hold their own. The single env's `World::interval` is `prepare` (the fault, the
+//! gust's draws), the plant step and `record`; the vector env runs `prepare` per
+//! sub-env, one vectorised pass of the same RK4 with the same dynamics over all of
+//! them ([`lanes`]), then `record` per sub-env. Each sub-env's streams are its own
+//! and drawn in the same order, so sub-env i stays bit for bit the single env
+//! seeded alike.
 
 pub mod dryden;
 pub mod envelope;
+pub mod lanes;
 pub mod rng;
 
 use std::collections::VecDeque;
@@ -22,7 +28,6 @@ use serde::{Deserialize, Serialize};
 use crate::elevator::Lag;
 use crate::model::{Coefficients, AIRSPEED_M_S};
 use crate::plant::{Plant, PlantState, StepOutput};
-use crate::rk4::Disturbed;
 use crate::spec::{EnvSpec, Fault, FaultKind, Sensor, Turbulence, Uncertainty};
 use dryden::Dryden;
 use rng::{Purpose, Stream};
@@ -98,6 +103,18 @@ impl RobustRules {
             fault,
         }
     }
+}
+
+/// What a drawn plant's air and faults make of one control interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Air {
+    /// The gust's angle of attack, `w_g / V`.
+    pub gust_rad: f64,
+    pub effectiveness: f64,
+    /// The lag's rate limit (infinite without one).
+    pub rate_limit_rad_s: f64,
+    /// The command the tail is given.
+    pub command_rad: f64,
 }
 
 /// A fault as drawn for one episode.
@@ -190,37 +207,64 @@ impl World {
         command_rad: f64,
     ) -> (StepOutput, f64) {
         let plant = &rules.plant;
-        let t_s = self.intervals as f64 * rules.dt_s;
+        let air = self.prepare(rules, state[3], command_rad);
         let mut lag: Lag = plant.elevator.lag();
-        let mut command = command_rad;
-        let mut effectiveness = 1.0;
+        lag.rate_limit_rad_s = air.rate_limit_rad_s;
+        let out = plant.step_disturbed(
+            &self.draw.coefficients,
+            air.gust_rad,
+            air.effectiveness,
+            lag,
+            state,
+            air.command_rad,
+        );
+        self.record(rules, &out.state);
+        (out, air.command_rad)
+    }
+
+    /// The first half of `interval`, before the plant step: the fault's effect and
+    /// the gust over the coming interval (drawing the turbulence's normals).
+    /// `elevator_rad` is the plant state's elevator component at the interval's start.
+    /// The vector env runs this per sub-env, then steps all of them in one pass
+    /// (`lanes::DrawnLanes`), then `record`s each.
+    #[inline]
+    pub(crate) fn prepare(
+        &mut self,
+        rules: &RobustRules,
+        elevator_rad: f64,
+        command_rad: f64,
+    ) -> Air {
+        let t_s = self.intervals as f64 * rules.dt_s;
+        let mut air = Air {
+            gust_rad: 0.0,
+            effectiveness: 1.0,
+            rate_limit_rad_s: rules.plant.elevator.lag().rate_limit_rad_s,
+            command_rad,
+        };
         if let Some(f) = self.draw.fault.filter(|f| t_s >= f.time_s) {
             match f.kind {
-                FaultKind::Effectiveness => effectiveness = f.value.unwrap_or(1.0),
+                FaultKind::Effectiveness => air.effectiveness = f.value.unwrap_or(1.0),
                 // The ideal tail's component is the deflection it last took.
-                FaultKind::Stuck => command = *self.stuck_rad.get_or_insert(state[3]),
+                FaultKind::Stuck => air.command_rad = *self.stuck_rad.get_or_insert(elevator_rad),
                 FaultKind::RateLimit => {
-                    lag.rate_limit_rad_s = f.value.map_or(lag.rate_limit_rad_s, f64::to_radians)
+                    air.rate_limit_rad_s = f.value.map_or(air.rate_limit_rad_s, f64::to_radians)
                 }
             }
         }
-        let gust_rad = self.gust_m_s(rules, t_s) / AIRSPEED_M_S;
-        let dynamics = Disturbed {
-            model: plant.model,
-            coefficients: self.draw.coefficients,
-            gust_rad,
-            effectiveness,
-        };
-        let out = plant.step_disturbed(dynamics, lag, state, command);
+        air.gust_rad = self.gust_m_s(rules, t_s) / AIRSPEED_M_S;
+        air
+    }
+
+    /// The second half of `interval`, after the plant step that ended in `state`.
+    #[inline]
+    pub(crate) fn record(&mut self, rules: &RobustRules, state: &PlantState) {
         self.intervals += 1;
         if let (Some(s), Some(spec)) = (self.sensor.as_mut(), rules.sensor.as_ref()) {
-            s.history
-                .push_back([out.state[0], out.state[1], out.state[2]]);
+            s.history.push_back([state[0], state[1], state[2]]);
             if s.history.len() > spec.delay_intervals as usize + 1 {
                 s.history.pop_front();
             }
         }
-        (out, command)
     }
 
     /// A new measurement (after a reset or a step): the state `delay` intervals back,

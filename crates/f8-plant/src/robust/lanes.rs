@@ -1,0 +1,275 @@
+//! Many drawn plants stepped in one pass: each one's coefficients, gust, elevator
+//! effectiveness and rate limit as structure-of-arrays beside the batch's state, so
+//! that the loop over plants vectorises as the nominal batch's does (AVX2 where the
+//! CPU has it). Per plant it is `Plant::step_disturbed`'s arithmetic, operation for
+//! operation (the same `rk4::substep_with` on the same `Disturbed` dynamics), so a
+//! plant stepped here and one stepped alone agree bit for bit.
+//!
+//! The random draws stay outside: `World::prepare` per plant before the pass,
+//! `World::record` after it.
+
+use crate::batch::{Batch, BatchOutputs};
+use crate::elevator::Lag;
+use crate::isa::avx2_dispatched;
+use crate::model::{Coefficients, Model};
+use crate::plant::{by_kind, Plant};
+use crate::rk4::{substep_with, Disturbed};
+
+use super::Air;
+
+/// The number of coefficients of `Coefficients::named`.
+const COEFFICIENTS: usize = 17;
+
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct DrawnLanes {
+    /// Coefficient k (in `Coefficients::named`'s order) of plant i at `k * n + i`.
+    coefficients: Vec<f64>,
+    gust_rad: Vec<f64>,
+    effectiveness: Vec<f64>,
+    rate_limit_rad_s: Vec<f64>,
+}
+
+impl DrawnLanes {
+    /// `n` nominal plants in still air.
+    pub(crate) fn new(plant: &Plant, n: usize) -> DrawnLanes {
+        let mut lanes = DrawnLanes {
+            coefficients: vec![0.0; COEFFICIENTS * n],
+            gust_rad: vec![0.0; n],
+            effectiveness: vec![1.0; n],
+            rate_limit_rad_s: vec![plant.elevator.lag().rate_limit_rad_s; n],
+        };
+        for i in 0..n {
+            lanes.set_coefficients(i, &Coefficients::NOMINAL);
+        }
+        lanes
+    }
+
+    fn len(&self) -> usize {
+        self.gust_rad.len()
+    }
+
+    /// Plant `i`'s coefficients (an episode's draw).
+    pub(crate) fn set_coefficients(&mut self, i: usize, c: &Coefficients) {
+        let n = self.len();
+        for (k, (_, value)) in c.named().into_iter().enumerate() {
+            self.coefficients[k * n + i] = value;
+        }
+    }
+
+    /// Plant `i`'s air over the coming interval (its command is the caller's).
+    pub(crate) fn set_air(&mut self, i: usize, air: &Air) {
+        self.gust_rad[i] = air.gust_rad;
+        self.effectiveness[i] = air.effectiveness;
+        self.rate_limit_rad_s[i] = air.rate_limit_rad_s;
+    }
+
+    avx2_dispatched! {
+        /// One control interval of every plant of `batch` (`batch.plant`'s kind) with
+        /// its own command (rad) and air: `Plant::step_disturbed` on each.
+        pub fn step(&self, batch: &mut Batch, commands_rad: &[f64], out: &mut BatchOutputs)
+            = step_kernel, step_avx2;
+    }
+
+    #[inline(always)]
+    fn step_kernel(&self, batch: &mut Batch, commands_rad: &[f64], out: &mut BatchOutputs) {
+        let n = self.len();
+        assert_eq!(batch.len(), n, "one set of coefficients per plant");
+        assert_eq!(commands_rad.len(), n, "one command per plant");
+        out.cost.resize(n, 0.0);
+        out.altitude_change_m.resize(n, 0.0);
+        let plant = batch.plant;
+        by_kind!(plant, |FULL, LAG| lanes_pass::<FULL, LAG>(
+            &plant,
+            &mut batch.alpha,
+            &mut batch.theta,
+            &mut batch.pitch_rate,
+            &mut batch.elevator,
+            &mut out.cost,
+            &mut out.altitude_change_m,
+            commands_rad,
+            &self.coefficients,
+            &self.gust_rad,
+            &self.effectiveness,
+            &self.rate_limit_rad_s,
+        ))
+    }
+}
+
+/// Plant `i`'s coefficients out of the columns `k`.
+#[inline(always)]
+fn coefficients_of(k: &[&[f64]; COEFFICIENTS], i: usize) -> Coefficients {
+    Coefficients {
+        z_alpha: k[0][i],
+        z_elevator: k[1][i],
+        z_alpha2: k[2][i],
+        z_alpha3: k[3][i],
+        z_alpha2_q: k[4][i],
+        z_alpha_q: k[5][i],
+        m_alpha: k[6][i],
+        m_q: k[7][i],
+        m_elevator: k[8][i],
+        m_alpha2: k[9][i],
+        m_alpha3: k[10][i],
+        z_alpha2_u: k[11][i],
+        z_alpha_u2: k[12][i],
+        z_u3: k[13][i],
+        m_alpha2_u: k[14][i],
+        m_alpha_u2: k[15][i],
+        m_u3: k[16][i],
+    }
+}
+
+/// The pass over plants, branch-free; every array its own argument so that the
+/// compiler knows none aliases another (as `env::chunk`'s tally pass). As
+/// `Plant::interval_with`: one substep of exactly `dt_s`, or `substeps` of `h()`
+/// summed from zero; the ideal tail starts at the saturated command.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn lanes_pass<const FULL: bool, const LAG: bool>(
+    plant: &Plant,
+    alpha: &mut [f64],
+    theta: &mut [f64],
+    pitch_rate: &mut [f64],
+    elev: &mut [f64],
+    cost: &mut [f64],
+    altitude_m: &mut [f64],
+    commands: &[f64],
+    coefficients: &[f64],
+    gust_rad: &[f64],
+    effectiveness: &[f64],
+    rate_limit_rad_s: &[f64],
+) {
+    let n = gust_rad.len();
+    let (alpha, theta, pitch_rate, elev) = (
+        &mut alpha[..n],
+        &mut theta[..n],
+        &mut pitch_rate[..n],
+        &mut elev[..n],
+    );
+    let (cost, altitude_m, commands) = (&mut cost[..n], &mut altitude_m[..n], &commands[..n]);
+    let (effectiveness, rate_limit_rad_s) = (&effectiveness[..n], &rate_limit_rad_s[..n]);
+    let k: [&[f64]; COEFFICIENTS] = std::array::from_fn(|k| &coefficients[k * n..][..n]);
+    let elevator = plant.elevator;
+    let inv_tau = elevator.lag().inv_tau;
+    if !LAG {
+        for (e, &command) in elev.iter_mut().zip(commands) {
+            *e = elevator.saturate(command);
+        }
+    }
+    let lane = |i: usize| {
+        let dynamics = Disturbed::<FULL> {
+            coefficients: coefficients_of(&k, i),
+            gust_rad: gust_rad[i],
+            effectiveness: effectiveness[i],
+        };
+        let lag = Lag {
+            inv_tau,
+            rate_limit_rad_s: rate_limit_rad_s[i],
+        };
+        (dynamics, lag)
+    };
+    if plant.substeps == 1 {
+        let h = plant.dt_s;
+        for i in 0..n {
+            let c = elevator.saturate(commands[i]);
+            let (dynamics, lag) = lane(i);
+            let z = [alpha[i], theta[i], pitch_rate[i], elev[i]];
+            let s = substep_with::<Disturbed<FULL>, LAG, true>(dynamics, lag, z, c, h);
+            [alpha[i], theta[i], pitch_rate[i], elev[i]] = s.z;
+            cost[i] = s.cost;
+            altitude_m[i] = s.altitude_m;
+        }
+        return;
+    }
+    let h = plant.h();
+    cost.fill(0.0);
+    altitude_m.fill(0.0);
+    for _ in 0..plant.substeps {
+        for i in 0..n {
+            let c = elevator.saturate(commands[i]);
+            let (dynamics, lag) = lane(i);
+            let z = [alpha[i], theta[i], pitch_rate[i], elev[i]];
+            let s = substep_with::<Disturbed<FULL>, LAG, true>(dynamics, lag, z, c, h);
+            [alpha[i], theta[i], pitch_rate[i], elev[i]] = s.z;
+            cost[i] += s.cost;
+            altitude_m[i] += s.altitude_m;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::elevator::{Actuator, Elevator};
+    use crate::plant::PlantState;
+
+    /// Each lane is bit for bit `Plant::step_disturbed` with its own coefficients,
+    /// gust, effectiveness and rate limit, for every kind of plant and substeps.
+    #[test]
+    fn lanes_are_bit_for_bit_single_disturbed_plants() {
+        let lag = Actuator::Lag {
+            tau_s: 0.05,
+            rate_limit_deg_s: Some(60.0),
+        };
+        for (model, actuator, substeps) in [
+            (Model::Affine, Actuator::Ideal, 1),
+            (Model::Full, Actuator::Ideal, 3),
+            (Model::Affine, lag, 1),
+            (Model::Full, lag, 2),
+        ] {
+            let plant = Plant {
+                model,
+                elevator: Elevator {
+                    actuator,
+                    ..Elevator::default()
+                },
+                substeps,
+                ..Plant::default()
+            };
+            let n = 37;
+            let mut batch = Batch::new(plant, n);
+            let mut lanes = DrawnLanes::new(&plant, n);
+            let mut expected = Vec::new();
+            let mut commands = Vec::new();
+            for i in 0..n {
+                let f = i as f64 / n as f64;
+                let state =
+                    PlantState::new(0.7 * f - 0.2, 0.3 - 0.5 * f, (7.0 * f).sin(), 0.4 - 0.8 * f);
+                let mut c = Coefficients::NOMINAL;
+                for (k, slot) in c.slots().into_iter().enumerate() {
+                    *slot *= 1.0 + 0.2 * ((k as f64 + 3.0 * f) * 1.7).sin();
+                }
+                let air = Air {
+                    gust_rad: 0.01 * (11.0 * f).cos(),
+                    effectiveness: 0.25 + 0.75 * f,
+                    rate_limit_rad_s: (20.0 + 80.0 * f).to_radians(),
+                    command_rad: (13.0 * f).cos() * 0.6,
+                };
+                batch.set(i, &state);
+                lanes.set_coefficients(i, &c);
+                lanes.set_air(i, &air);
+                commands.push(air.command_rad);
+                let mut l = plant.elevator.lag();
+                l.rate_limit_rad_s = air.rate_limit_rad_s;
+                expected.push(plant.step_disturbed(
+                    &c,
+                    air.gust_rad,
+                    air.effectiveness,
+                    l,
+                    &state,
+                    air.command_rad,
+                ));
+            }
+            let mut out = BatchOutputs::default();
+            lanes.step(&mut batch, &commands, &mut out);
+            for (i, e) in expected.iter().enumerate() {
+                assert_eq!(batch.get(i), e.state, "{model:?} {actuator:?} lane {i}");
+                assert_eq!(out.cost[i].to_bits(), e.cost.to_bits());
+                assert_eq!(
+                    out.altitude_change_m[i].to_bits(),
+                    e.altitude_change_m.to_bits()
+                );
+            }
+        }
+    }
+}
