@@ -95,30 +95,6 @@ impl DrawnLanes {
     }
 }
 
-/// Plant `i`'s coefficients out of the columns `k`.
-#[inline(always)]
-fn coefficients_of(k: &[&[f64]; COEFFICIENTS], i: usize) -> Coefficients {
-    Coefficients {
-        z_alpha: k[0][i],
-        z_elevator: k[1][i],
-        z_alpha2: k[2][i],
-        z_alpha3: k[3][i],
-        z_alpha2_q: k[4][i],
-        z_alpha_q: k[5][i],
-        m_alpha: k[6][i],
-        m_q: k[7][i],
-        m_elevator: k[8][i],
-        m_alpha2: k[9][i],
-        m_alpha3: k[10][i],
-        z_alpha2_u: k[11][i],
-        z_alpha_u2: k[12][i],
-        z_u3: k[13][i],
-        m_alpha2_u: k[14][i],
-        m_alpha_u2: k[15][i],
-        m_u3: k[16][i],
-    }
-}
-
 /// The pass over plants, branch-free; every array its own argument so that the
 /// compiler knows none aliases another (as `env::chunk`'s tally pass). As
 /// `Plant::interval_with`: one substep of exactly `dt_s`, or `substeps` of `h()`
@@ -148,7 +124,26 @@ fn lanes_pass<const FULL: bool, const LAG: bool>(
     );
     let (cost, altitude_m, commands) = (&mut cost[..n], &mut altitude_m[..n], &commands[..n]);
     let (effectiveness, rate_limit_rad_s) = (&effectiveness[..n], &rate_limit_rad_s[..n]);
-    let k: [&[f64]; COEFFICIENTS] = std::array::from_fn(|k| &coefficients[k * n..][..n]);
+    let coefficients = &coefficients[..COEFFICIENTS * n];
+    // One column per coefficient, each of length n: no closure and no bounds check
+    // in the loops (neither would be vectorised).
+    let z_alpha = &coefficients[0 * n..][..n];
+    let z_elevator = &coefficients[1 * n..][..n];
+    let z_alpha2 = &coefficients[2 * n..][..n];
+    let z_alpha3 = &coefficients[3 * n..][..n];
+    let z_alpha2_q = &coefficients[4 * n..][..n];
+    let z_alpha_q = &coefficients[5 * n..][..n];
+    let m_alpha = &coefficients[6 * n..][..n];
+    let m_q = &coefficients[7 * n..][..n];
+    let m_elevator = &coefficients[8 * n..][..n];
+    let m_alpha2 = &coefficients[9 * n..][..n];
+    let m_alpha3 = &coefficients[10 * n..][..n];
+    let z_alpha2_u = &coefficients[11 * n..][..n];
+    let z_alpha_u2 = &coefficients[12 * n..][..n];
+    let z_u3 = &coefficients[13 * n..][..n];
+    let m_alpha2_u = &coefficients[14 * n..][..n];
+    let m_alpha_u2 = &coefficients[15 * n..][..n];
+    let m_u3 = &coefficients[16 * n..][..n];
     let elevator = plant.elevator;
     let inv_tau = elevator.lag().inv_tau;
     if !LAG {
@@ -156,23 +151,45 @@ fn lanes_pass<const FULL: bool, const LAG: bool>(
             *e = elevator.saturate(command);
         }
     }
-    let lane = |i: usize| {
-        let dynamics = Disturbed::<FULL> {
-            coefficients: coefficients_of(&k, i),
-            gust_rad: gust_rad[i],
-            effectiveness: effectiveness[i],
+    // Plant i's dynamics and lag.
+    macro_rules! lane {
+        ($i:expr) => {
+            (
+                Disturbed::<FULL> {
+                    coefficients: Coefficients {
+                        z_alpha: z_alpha[$i],
+                        z_elevator: z_elevator[$i],
+                        z_alpha2: z_alpha2[$i],
+                        z_alpha3: z_alpha3[$i],
+                        z_alpha2_q: z_alpha2_q[$i],
+                        z_alpha_q: z_alpha_q[$i],
+                        m_alpha: m_alpha[$i],
+                        m_q: m_q[$i],
+                        m_elevator: m_elevator[$i],
+                        m_alpha2: m_alpha2[$i],
+                        m_alpha3: m_alpha3[$i],
+                        z_alpha2_u: z_alpha2_u[$i],
+                        z_alpha_u2: z_alpha_u2[$i],
+                        z_u3: z_u3[$i],
+                        m_alpha2_u: m_alpha2_u[$i],
+                        m_alpha_u2: m_alpha_u2[$i],
+                        m_u3: m_u3[$i],
+                    },
+                    gust_rad: gust_rad[$i],
+                    effectiveness: effectiveness[$i],
+                },
+                Lag {
+                    inv_tau,
+                    rate_limit_rad_s: rate_limit_rad_s[$i],
+                },
+            )
         };
-        let lag = Lag {
-            inv_tau,
-            rate_limit_rad_s: rate_limit_rad_s[i],
-        };
-        (dynamics, lag)
-    };
+    }
     if plant.substeps == 1 {
         let h = plant.dt_s;
         for i in 0..n {
             let c = elevator.saturate(commands[i]);
-            let (dynamics, lag) = lane(i);
+            let (dynamics, lag) = lane!(i);
             let z = [alpha[i], theta[i], pitch_rate[i], elev[i]];
             let s = substep_with::<Disturbed<FULL>, LAG, true>(dynamics, lag, z, c, h);
             [alpha[i], theta[i], pitch_rate[i], elev[i]] = s.z;
@@ -187,7 +204,7 @@ fn lanes_pass<const FULL: bool, const LAG: bool>(
     for _ in 0..plant.substeps {
         for i in 0..n {
             let c = elevator.saturate(commands[i]);
-            let (dynamics, lag) = lane(i);
+            let (dynamics, lag) = lane!(i);
             let z = [alpha[i], theta[i], pitch_rate[i], elev[i]];
             let s = substep_with::<Disturbed<FULL>, LAG, true>(dynamics, lag, z, c, h);
             [alpha[i], theta[i], pitch_rate[i], elev[i]] = s.z;
