@@ -127,8 +127,8 @@ fn lanes_pass<const FULL: bool, const LAG: bool>(
     let coefficients = &coefficients[..COEFFICIENTS * n];
     // One column per coefficient, each of length n: no closure and no bounds check
     // in the loops (neither would be vectorised).
-    let z_alpha = &coefficients[0 * n..][..n];
-    let z_elevator = &coefficients[1 * n..][..n];
+    let z_alpha = &coefficients[..n];
+    let z_elevator = &coefficients[n..][..n];
     let z_alpha2 = &coefficients[2 * n..][..n];
     let z_alpha3 = &coefficients[3 * n..][..n];
     let z_alpha2_q = &coefficients[4 * n..][..n];
