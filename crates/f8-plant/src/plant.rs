@@ -292,6 +292,32 @@ impl Plant {
     }
 }
 
+/// One plant of each kind the kernels specialise on (model, ideal or lagged elevator,
+/// one or several substeps), for tests that compare two ways of stepping them.
+#[cfg(test)]
+pub(crate) fn test_plants() -> [Plant; 4] {
+    use crate::elevator::Actuator;
+    let lag = Actuator::Lag {
+        tau_s: 0.05,
+        rate_limit_deg_s: Some(60.0),
+    };
+    [
+        (Model::Affine, Actuator::Ideal, 1),
+        (Model::Full, Actuator::Ideal, 3),
+        (Model::Affine, lag, 1),
+        (Model::Full, lag, 2),
+    ]
+    .map(|(model, actuator, substeps)| Plant {
+        model,
+        elevator: Elevator {
+            actuator,
+            ..Elevator::default()
+        },
+        substeps,
+        ..Plant::default()
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -313,26 +339,7 @@ mod tests {
     /// bits: the kernel called directly here is compiled for the test's target.
     #[test]
     fn the_avx2_build_is_bit_for_bit_the_portable_one() {
-        use crate::elevator::Actuator;
-        let lag = Actuator::Lag {
-            tau_s: 0.05,
-            rate_limit_deg_s: Some(60.0),
-        };
-        for (model, actuator, substeps) in [
-            (Model::Affine, Actuator::Ideal, 1),
-            (Model::Full, Actuator::Ideal, 3),
-            (Model::Affine, lag, 1),
-            (Model::Full, lag, 2),
-        ] {
-            let plant = Plant {
-                model,
-                elevator: Elevator {
-                    actuator,
-                    ..Elevator::default()
-                },
-                substeps,
-                ..Plant::default()
-            };
+        for plant in test_plants() {
             for i in 0..200 {
                 let f = i as f64 / 200.0;
                 let x = Vector4::new(0.7 * f - 0.2, 0.3 - 0.5 * f, (7.0 * f).sin(), 0.4 - 0.8 * f);

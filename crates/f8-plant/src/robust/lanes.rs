@@ -217,32 +217,13 @@ fn lanes_pass<const FULL: bool, const LAG: bool>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::elevator::{Actuator, Elevator};
     use crate::plant::PlantState;
 
     /// Each lane is bit for bit `Plant::step_disturbed` with its own coefficients,
     /// gust, effectiveness and rate limit, for every kind of plant and substeps.
     #[test]
     fn lanes_are_bit_for_bit_single_disturbed_plants() {
-        let lag = Actuator::Lag {
-            tau_s: 0.05,
-            rate_limit_deg_s: Some(60.0),
-        };
-        for (model, actuator, substeps) in [
-            (Model::Affine, Actuator::Ideal, 1),
-            (Model::Full, Actuator::Ideal, 3),
-            (Model::Affine, lag, 1),
-            (Model::Full, lag, 2),
-        ] {
-            let plant = Plant {
-                model,
-                elevator: Elevator {
-                    actuator,
-                    ..Elevator::default()
-                },
-                substeps,
-                ..Plant::default()
-            };
+        for plant in crate::plant::test_plants() {
             let n = 37;
             let mut batch = Batch::new(plant, n);
             let mut lanes = DrawnLanes::new(&plant, n);
@@ -280,7 +261,13 @@ mod tests {
             let mut out = BatchOutputs::default();
             lanes.step(&mut batch, &commands, &mut out);
             for (i, e) in expected.iter().enumerate() {
-                assert_eq!(batch.get(i), e.state, "{model:?} {actuator:?} lane {i}");
+                assert_eq!(
+                    batch.get(i),
+                    e.state,
+                    "{:?} {:?} lane {i}",
+                    plant.model,
+                    plant.elevator.actuator
+                );
                 assert_eq!(out.cost[i].to_bits(), e.cost.to_bits());
                 assert_eq!(
                     out.altitude_change_m[i].to_bits(),
