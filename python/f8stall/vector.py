@@ -86,6 +86,8 @@ class F8StallVectorEnv(VectorEnv):
                 f"num_envs={num_envs!r}: must be an integer from 1 to {_native.MAX_ENVS}"
             )
         self.plant_spec = make_spec(env_id, kwargs)
+        # Read once: step() asks every call, and the spec's getter is a native call.
+        self._stochastic = self.plant_spec.stochastic
         self._core = _native.VectorCore(
             self.plant_spec, int(num_envs), check_max_episode_steps(max_episode_steps), mode.value
         )
@@ -182,7 +184,7 @@ class F8StallVectorEnv(VectorEnv):
         if self._rngs[0] is None:
             raise RuntimeError("step() before reset(): call reset() first")
         out = self._step(actions)
-        if not self.plant_spec.stochastic:
+        if not self._stochastic:
             return out
         # The new episodes' reset infos (their plants), where SyncVectorEnv puts them:
         # the autoreset step (NEXT_STEP) or the ending one (SAME_STEP).
