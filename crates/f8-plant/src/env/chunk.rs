@@ -10,6 +10,7 @@ use crate::env::tally::{one_if, Tallies, Tally};
 use crate::env::vector::Ending;
 use crate::isa::avx2_dispatched;
 use crate::plant::PlantState;
+use crate::robust::air::AirLanes;
 use crate::robust::lanes::DrawnLanes;
 use crate::robust::World;
 
@@ -59,6 +60,9 @@ pub(crate) struct Chunk {
     /// The worlds' plants and air as the vectorised pass reads them (no lanes
     /// without robustness tables).
     pub(crate) lanes: DrawnLanes,
+    /// The worlds' per-interval draws as lanes, where `AirLanes::serves` the tables
+    /// (then the `worlds` hold only each episode's draw).
+    pub(crate) air: Option<AirLanes>,
 }
 
 /// One chunk's share of a step's outputs.
@@ -113,7 +117,7 @@ pub(crate) struct ChunkEnds {
 impl Chunk {
     pub(crate) fn new(rules: &Rules, m: usize) -> Chunk {
         let zero = PlantState::zeros();
-        Chunk {
+        let mut chunk = Chunk {
             batch: Batch::new(rules.plant, m),
             commands: vec![0.0; m],
             start_alpha: vec![0.0; m],
@@ -146,7 +150,16 @@ impl Chunk {
                 }
                 lanes
             },
+            air: None,
+        };
+        if let Some(r) = rules.robust.as_ref().filter(|r| AirLanes::serves(r)) {
+            let mut air = AirLanes::new(r, m);
+            for (j, w) in chunk.worlds.iter().enumerate() {
+                air.reset(r, j, w);
+            }
+            chunk.air = Some(air);
         }
+        chunk
     }
 
     pub(crate) fn len(&self) -> usize {
@@ -158,6 +171,9 @@ impl Chunk {
             self.worlds[j] = World::new(r, seed, state);
             self.lanes
                 .set_coefficients(j, &self.worlds[j].draw.coefficients);
+            if let Some(air) = &mut self.air {
+                air.reset(r, j, &self.worlds[j]);
+            }
         }
         self.batch.set(j, state);
         self.tallies.set(j, &rules.tally.start(&flat(state)));
@@ -191,9 +207,10 @@ impl Chunk {
     /// What sub-env `j` shows: its measured state with sensors, else its state.
     pub(crate) fn observed(&self, j: usize) -> PlantState {
         let s = self.batch.get(j);
-        match self.worlds.get(j) {
-            Some(w) => w.observed(&s),
-            None => s,
+        match (&self.air, self.worlds.get(j)) {
+            (Some(air), _) => air.observed(j, &s),
+            (None, Some(w)) => w.observed(&s),
+            (None, None) => s,
         }
     }
 
@@ -205,6 +222,12 @@ impl Chunk {
     /// `World::record`.
     fn step_worlds(&mut self, rules: &Rules) {
         let robust = rules.robust.as_ref().expect("a chunk with worlds");
+        if let Some(air) = &mut self.air {
+            air.prepare(robust, &self.flying, &mut self.lanes);
+            self.lanes
+                .step(&mut self.batch, &self.commands, &mut self.quad);
+            return;
+        }
         for j in 0..self.len() {
             if self.flying[j] == 0.0 {
                 continue;
@@ -446,11 +469,16 @@ impl Chunk {
             if robust.sensor.is_some() {
                 // A new measurement for each sub-env that stepped, as the single env
                 // takes one after each of its steps.
-                for j in 0..m {
-                    if out.stepped[j] {
-                        self.worlds[j].measure(robust);
-                        let seen = flat(&self.observed(j));
-                        rules.observe(&seen, &mut out.obs[j * d..(j + 1) * d]);
+                if let Some(air) = &mut self.air {
+                    air.measure(robust, out.stepped, &self.batch);
+                    air.write_observations(&rules.obs_high, d, out.stepped, out.obs);
+                } else {
+                    for j in 0..m {
+                        if out.stepped[j] {
+                            self.worlds[j].measure(robust);
+                            let seen = flat(&self.observed(j));
+                            rules.observe(&seen, &mut out.obs[j * d..(j + 1) * d]);
+                        }
                     }
                 }
             }

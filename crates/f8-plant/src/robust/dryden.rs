@@ -8,8 +8,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::rng::Stream;
-
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Dryden {
     /// The transition over one control interval.
@@ -69,17 +67,16 @@ impl Dryden {
         }
     }
 
-    /// A draw from the stationary distribution.
-    pub fn start(&self, rng: &mut Stream) -> [f64; 2] {
-        let (n1, n2) = (rng.normal(), rng.normal());
+    /// A draw from the stationary distribution, from two standard normals.
+    #[inline(always)]
+    pub fn start(&self, [n1, n2]: [f64; 2]) -> [f64; 2] {
         let l = &self.stationary;
         [l[0][0] * n1, l[1][0] * n1 + l[1][1] * n2]
     }
 
-    /// The state one control interval on.
-    #[inline]
-    pub fn next(&self, x: [f64; 2], rng: &mut Stream) -> [f64; 2] {
-        let (n1, n2) = (rng.normal(), rng.normal());
+    /// The state one control interval on, driven by two standard normals.
+    #[inline(always)]
+    pub fn next(&self, x: [f64; 2], [n1, n2]: [f64; 2]) -> [f64; 2] {
         let (f, l) = (&self.phi, &self.noise);
         [
             f[0][0] * x[0] + f[0][1] * x[1] + l[0][0] * n1,
@@ -88,7 +85,7 @@ impl Dryden {
     }
 
     /// The vertical gust velocity, m/s.
-    #[inline]
+    #[inline(always)]
     pub fn output(&self, x: [f64; 2]) -> f64 {
         self.c[0] * x[0] + self.c[1] * x[1]
     }

@@ -24,9 +24,9 @@ const COEFFICIENTS: usize = 17;
 pub(crate) struct DrawnLanes {
     /// Coefficient k (in `Coefficients::named`'s order) of plant i at `k * n + i`.
     coefficients: Vec<f64>,
-    gust_rad: Vec<f64>,
-    effectiveness: Vec<f64>,
-    rate_limit_rad_s: Vec<f64>,
+    pub(super) gust_rad: Vec<f64>,
+    pub(super) effectiveness: Vec<f64>,
+    pub(super) rate_limit_rad_s: Vec<f64>,
 }
 
 impl DrawnLanes {

@@ -16,8 +16,10 @@
 //! and drawn in the same order, so sub-env i stays bit for bit the single env
 //! seeded alike.
 
+pub(crate) mod air;
 pub mod dryden;
 pub mod envelope;
+pub mod gauss;
 pub mod lanes;
 pub mod rng;
 
@@ -136,7 +138,10 @@ pub struct PlantDraw {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct SensorState {
-    rng: Stream,
+    /// The key of the sensors' normals; measurement k draws pairs `2k` and `2k + 1`.
+    key: u64,
+    /// Measurements taken so far.
+    measurements: u64,
     /// The true aircraft states of the last `delay + 1` interval ends (the initial
     /// one first while fewer have been flown).
     history: VecDeque<[f64; 3]>,
@@ -144,27 +149,58 @@ struct SensorState {
     measured: [f64; 3],
 }
 
+/// The Dryden filter's state and the key of its normals: the stationary start draws
+/// pair 0, interval k pair `k + 1`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Gust {
+    pub(crate) x: [f64; 2],
+    pub(crate) key: u64,
+}
+
 /// One episode's plant, air and sensors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct World {
     pub draw: PlantDraw,
-    /// The Dryden filter's state and its stream.
-    gust: Option<([f64; 2], Stream)>,
+    gust: Option<Gust>,
     sensor: Option<SensorState>,
     /// The deflection a stuck elevator holds, from the fault on.
     stuck_rad: Option<f64>,
     intervals: u64,
 }
 
+/// A normal pair as the plant's `f64`.
+#[inline(always)]
+pub(crate) fn wide([a, b]: [f32; 2]) -> [f64; 2] {
+    [a as f64, b as f64]
+}
+
+/// The three sensor noises of measurement `k` (alpha, theta, q; standard normal).
+#[inline(always)]
+pub(crate) fn sensor_noise(key: u64, k: u64) -> [f64; 3] {
+    let [a, b] = wide(gauss::pair(key, 2 * k));
+    let [c, _] = wide(gauss::pair(key, 2 * k + 1));
+    [a, b, c]
+}
+
+/// One measured component: the true `x` (rad or rad/s) with its bias and noise.
+#[inline(always)]
+pub(crate) fn measured(x: f64, bias_deg: f64, noise_std_deg: f64, noise: f64) -> f64 {
+    x + (bias_deg + noise_std_deg * noise).to_radians()
+}
+
 impl World {
     /// The episode seeded `seed`, starting at `initial`.
     pub fn new(rules: &RobustRules, seed: u64, initial: &PlantState) -> World {
         let gust = rules.dryden.as_ref().map(|d| {
-            let mut rng = Stream::new(seed, Purpose::Turbulence);
-            (d.start(&mut rng), rng)
+            let key = gauss::key(seed, Purpose::Turbulence as u64);
+            Gust {
+                x: d.start(wide(gauss::pair(key, 0))),
+                key,
+            }
         });
         let sensor = rules.sensor.map(|_| SensorState {
-            rng: Stream::new(seed, Purpose::Sensor),
+            key: gauss::key(seed, Purpose::Sensor as u64),
+            measurements: 0,
             history: VecDeque::from([[initial[0], initial[1], initial[2]]]),
             measured: [0.0; 3],
         });
@@ -179,12 +215,24 @@ impl World {
         world
     }
 
+    /// The turbulence filter's state, if any.
+    pub(crate) fn gust(&self) -> Option<Gust> {
+        self.gust
+    }
+
+    /// The sensors' key, measurements taken and last measurement, if any.
+    pub(crate) fn sensor(&self) -> Option<(u64, u64, [f64; 3])> {
+        self.sensor
+            .as_ref()
+            .map(|s| (s.key, s.measurements, s.measured))
+    }
+
     /// The vertical gust over the coming interval (m/s), advancing the filter.
     fn gust_m_s(&mut self, rules: &RobustRules, t_s: f64) -> f64 {
         let mut w = 0.0;
-        if let (Some((x, rng)), Some(d)) = (self.gust.as_mut(), rules.dryden.as_ref()) {
-            w = d.output(*x);
-            *x = d.next(*x, rng);
+        if let (Some(g), Some(d)) = (self.gust.as_mut(), rules.dryden.as_ref()) {
+            w = d.output(g.x);
+            g.x = d.next(g.x, wide(gauss::pair(g.key, self.intervals + 1)));
         }
         if let Some(t) = &rules.turbulence {
             if t.gust_amplitude_m_s != 0.0 {
@@ -272,9 +320,10 @@ impl World {
     pub fn measure(&mut self, rules: &RobustRules) {
         if let (Some(s), Some(spec)) = (self.sensor.as_mut(), rules.sensor.as_ref()) {
             let x = s.history.front().copied().unwrap_or([0.0; 3]);
+            let noise = sensor_noise(s.key, s.measurements);
+            s.measurements += 1;
             for (i, m) in s.measured.iter_mut().enumerate() {
-                let noise = s.rng.normal();
-                *m = x[i] + (spec.bias_deg[i] + spec.noise_std_deg[i] * noise).to_radians();
+                *m = measured(x[i], spec.bias_deg[i], spec.noise_std_deg[i], noise[i]);
             }
         }
     }

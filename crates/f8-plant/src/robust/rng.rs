@@ -1,6 +1,9 @@
 //! The episode's random streams: SplitMix64 (Steele, Lea and Flood 2014), one
 //! stream per table, all from the episode seed. Each table has its own stream, so
 //! that turning the sensor noise on does not change the plant drawn, nor the gusts.
+//! The per-episode draws (the coefficients, the fault) take uniforms in order from a
+//! `Stream`; the per-interval normals (turbulence, sensors) are addressed by counter
+//! (`gauss`), from a key of the same seed and purpose.
 
 use serde::{Deserialize, Serialize};
 
@@ -16,17 +19,14 @@ pub enum Purpose {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Stream {
     state: u64,
-    /// The second normal of the last polar pair.
-    spare: Option<f64>,
 }
 
-const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
+pub(crate) const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
 
 impl Stream {
     pub fn new(seed: u64, purpose: Purpose) -> Stream {
         let mut s = Stream {
             state: seed ^ (purpose as u64).wrapping_mul(0xD1B5_4A32_D192_ED03),
-            spare: None,
         };
         // One output first: seeds that differ in few bits start far apart.
         s.state = s.next_u64();
@@ -47,24 +47,6 @@ impl Stream {
     pub fn uniform(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
-
-    /// Standard normal (Marsaglia's polar method).
-    #[inline]
-    pub fn normal(&mut self) -> f64 {
-        if let Some(z) = self.spare.take() {
-            return z;
-        }
-        loop {
-            let u = 2.0 * self.uniform() - 1.0;
-            let v = 2.0 * self.uniform() - 1.0;
-            let s = u * u + v * v;
-            if s > 0.0 && s < 1.0 {
-                let k = (-2.0 * s.ln() / s).sqrt();
-                self.spare = Some(v * k);
-                return u * k;
-            }
-        }
-    }
 }
 
 #[cfg(test)]
@@ -72,19 +54,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn normals_have_unit_variance_and_streams_differ() {
-        let mut s = Stream::new(7, Purpose::Sensor);
+    fn uniforms_are_uniform_and_streams_differ() {
+        let mut s = Stream::new(7, Purpose::Uncertainty);
         let n = 200_000;
         let (mut sum, mut sq) = (0.0, 0.0);
         for _ in 0..n {
-            let z = s.normal();
-            sum += z;
-            sq += z * z;
+            let u = s.uniform();
+            assert!((0.0..1.0).contains(&u));
+            sum += u;
+            sq += u * u;
         }
         let mean = sum / n as f64;
         let var = sq / n as f64 - mean * mean;
-        assert!(mean.abs() < 0.01, "{mean}");
-        assert!((var - 1.0).abs() < 0.01, "{var}");
+        // Sampling errors: 0.00065 and 0.00019; five of them is the bound.
+        assert!((mean - 0.5).abs() < 0.0033, "{mean}");
+        assert!((var - 1.0 / 12.0).abs() < 0.001, "{var}");
         let a = Stream::new(7, Purpose::Sensor).next_u64();
         let b = Stream::new(7, Purpose::Turbulence).next_u64();
         let c = Stream::new(8, Purpose::Sensor).next_u64();

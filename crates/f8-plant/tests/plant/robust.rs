@@ -6,7 +6,7 @@
 
 use f8_plant::env::{Autoreset, Env};
 use f8_plant::robust::dryden::Dryden;
-use f8_plant::robust::rng::{Purpose, Stream};
+use f8_plant::robust::gauss;
 use f8_plant::spec::{Drawn, Fault, FaultKind, Sensor, Turbulence, Uncertainty};
 use f8_plant::{EnvSpec, Model, PlantState};
 use proptest::prelude::*;
@@ -285,13 +285,14 @@ fn sensor_noise_moves_the_observations_and_not_the_state() {
 fn dryden_gusts_have_the_filters_variance_and_correlation() {
     let (sigma, length, v, dt) = (2.0, 266.7, 257.7, 0.01);
     let d = Dryden::new(sigma, length, v, dt);
-    let mut rng = Stream::new(11, Purpose::Turbulence);
-    let mut x = d.start(&mut rng);
+    let key = gauss::key(11, 3);
+    let normals = |k: u64| gauss::pair(key, k).map(f64::from);
+    let mut x = d.start(normals(0));
     let n = 2_000_000;
-    let w: Vec<f64> = (0..n)
-        .map(|_| {
+    let w: Vec<f64> = (1..=n as u64)
+        .map(|k| {
             let out = d.output(x);
-            x = d.next(x, &mut rng);
+            x = d.next(x, normals(k));
             out
         })
         .collect();
@@ -401,6 +402,69 @@ proptest! {
             rate_limit_deg_s: None,
         });
         spec.turbulence.as_mut().unwrap().gust_start_s = 0.1;
+        let starts: Vec<Vec<PlantState>> = (0..4)
+            .map(|i| (0..40).map(|k| state(10.0 + ((i * 7 + k * 3) % 30) as f64, 1.0, -2.0)).collect())
+            .collect();
+        vector_matches_seeded_singles(&spec, 4, Some(20), autoreset, &starts, &seeds, &actions);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    /// The same with the tables the built-in ids use (Dryden turbulence, an
+    /// effectiveness or rate-limit fault, sensors without delay), each on or off: the
+    /// vector env then steps them as lanes (`robust::air`), not per sub-env.
+    #[test]
+    fn sub_env_i_is_the_single_env_with_the_lanes_tables(
+        model in prop_oneof![Just(Model::Affine), Just(Model::Full)],
+        lag in any::<bool>(),
+        repeat in 1u32..4,
+        turbulence in any::<bool>(),
+        sensor in any::<bool>(),
+        fault in 0u8..3,
+        seeds in prop::collection::vec(prop::collection::vec(any::<u64>(), 40), 4),
+        actions in prop::collection::vec(prop::collection::vec(-1.5f64..1.5, 4), 1..80),
+        autoreset in prop_oneof![
+            Just(Autoreset::NextStep),
+            Just(Autoreset::SameStep),
+            Just(Autoreset::Disabled)
+        ],
+    ) {
+        let mut spec = robust_spec();
+        let base = spec_with(model, lag, 0.01, repeat, 0.3);
+        spec.model = base.model;
+        spec.actuator = base.actuator;
+        spec.action_repeat = repeat;
+        spec.horizon_s = 0.3;
+        spec.turbulence = turbulence.then_some(Turbulence {
+            gust_amplitude_m_s: 0.0,
+            ..spec.turbulence.unwrap()
+        });
+        if let Some(s) = spec.sensor.as_mut() {
+            s.delay_intervals = 0;
+        }
+        if !sensor {
+            spec.sensor = None;
+        }
+        spec.fault = match fault {
+            0 => None,
+            1 => Some(Fault {
+                kind: FaultKind::Effectiveness,
+                time_s: Drawn::Range([0.0, 0.3]),
+                effectiveness: Some(Drawn::Range([0.2, 0.8])),
+                rate_limit_deg_s: None,
+            }),
+            // A rate limit needs the lag actuator.
+            _ if !lag => None,
+            _ => Some(Fault {
+                kind: FaultKind::RateLimit,
+                time_s: Drawn::Range([0.0, 0.3]),
+                effectiveness: None,
+                rate_limit_deg_s: Some(Drawn::Range([5.0, 20.0])),
+            }),
+        };
+        spec.validate().unwrap();
         let starts: Vec<Vec<PlantState>> = (0..4)
             .map(|i| (0..40).map(|k| state(10.0 + ((i * 7 + k * 3) % 30) as f64, 1.0, -2.0)).collect())
             .collect();

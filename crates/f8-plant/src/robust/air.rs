@@ -1,0 +1,258 @@
+//! The per-interval random parts of many drawn plants, as structure-of-arrays: the
+//! Dryden filters' states, the faults' switching times and the sensors' last
+//! measurements of a chunk of sub-envs, advanced for all of them in one branch-free
+//! pass each (AVX2 where the CPU has it), their normals drawn by `gauss::fill`.
+//!
+//! Each lane is the `World` of its sub-env, operation for operation: the same
+//! `Dryden::next`, the same `measured`, the same counter-addressed normals, so a
+//! sub-env stepped here and the single env seeded alike agree bit for bit. The lanes
+//! take over from a fresh `World` at each reset.
+//!
+//! They serve the tables as the built-in ids use them: Dryden turbulence, an
+//! effectiveness or rate-limit fault, sensors without delay. A discrete gust, a stuck
+//! elevator or a delayed sensor keep the per-sub-env `World` path
+//! ([`AirLanes::serves`]).
+
+use crate::batch::Batch;
+use crate::isa::avx2_dispatched;
+use crate::model::AIRSPEED_M_S;
+use crate::plant::PlantState;
+use crate::spec::FaultKind;
+
+use super::lanes::DrawnLanes;
+use super::{gauss, measured, RobustRules, World};
+
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct AirLanes {
+    gust_key: Vec<u64>,
+    gust_x0: Vec<f64>,
+    gust_x1: Vec<f64>,
+    /// Control intervals flown this episode, as the counter of the next gust pair
+    /// (minus one) and as a double for the time.
+    intervals: Vec<u64>,
+    intervals_f64: Vec<f64>,
+    /// From when the fault acts (infinite without one), and the effectiveness and
+    /// rate limit after it.
+    fault_time_s: Vec<f64>,
+    effectiveness_after: Vec<f64>,
+    rate_limit_after_rad_s: Vec<f64>,
+    sensor_key: Vec<u64>,
+    measurements: Vec<u64>,
+    measured: [Vec<f64>; 3],
+    /// Scratch: the counters, normals and mask of one draw.
+    counters: Vec<u64>,
+    normals: [Vec<f64>; 4],
+    mask: Vec<f64>,
+    /// Whether the spec has sensors (else the agent sees the state itself).
+    sensed: bool,
+}
+
+impl AirLanes {
+    /// Whether the lanes can step these tables (else the `World`s do).
+    pub(crate) fn serves(rules: &RobustRules) -> bool {
+        let discrete_gust = rules
+            .turbulence
+            .is_some_and(|t| t.gust_amplitude_m_s != 0.0);
+        let stuck = rules.fault.is_some_and(|f| f.kind == FaultKind::Stuck);
+        let delayed = rules.sensor.is_some_and(|s| s.delay_intervals > 0);
+        !(discrete_gust || stuck || delayed)
+    }
+
+    pub(crate) fn new(rules: &RobustRules, n: usize) -> AirLanes {
+        AirLanes {
+            gust_key: vec![0; n],
+            gust_x0: vec![0.0; n],
+            gust_x1: vec![0.0; n],
+            intervals: vec![0; n],
+            intervals_f64: vec![0.0; n],
+            fault_time_s: vec![f64::INFINITY; n],
+            effectiveness_after: vec![1.0; n],
+            rate_limit_after_rad_s: vec![f64::INFINITY; n],
+            sensor_key: vec![0; n],
+            measurements: vec![0; n],
+            measured: std::array::from_fn(|_| vec![0.0; n]),
+            counters: vec![0; n],
+            normals: std::array::from_fn(|_| vec![0.0; n]),
+            mask: vec![0.0; n],
+            sensed: rules.sensor.is_some(),
+        }
+    }
+
+    /// Lane `j` takes over `world`, fresh from `World::new`.
+    pub(crate) fn reset(&mut self, rules: &RobustRules, j: usize, world: &World) {
+        let base_rate_rad_s = rules.plant.elevator.lag().rate_limit_rad_s;
+        if let Some(g) = world.gust() {
+            [self.gust_x0[j], self.gust_x1[j]] = g.x;
+            self.gust_key[j] = g.key;
+        }
+        self.intervals[j] = 0;
+        self.intervals_f64[j] = 0.0;
+        let fault = world.draw.fault;
+        self.fault_time_s[j] = fault.map_or(f64::INFINITY, |f| f.time_s);
+        self.effectiveness_after[j] = match fault {
+            Some(f) if f.kind == FaultKind::Effectiveness => f.value.unwrap_or(1.0),
+            _ => 1.0,
+        };
+        self.rate_limit_after_rad_s[j] = match fault {
+            Some(f) if f.kind == FaultKind::RateLimit => {
+                f.value.map_or(base_rate_rad_s, f64::to_radians)
+            }
+            _ => base_rate_rad_s,
+        };
+        if let Some((key, measurements, m)) = world.sensor() {
+            self.sensor_key[j] = key;
+            self.measurements[j] = measurements;
+            for (i, v) in m.into_iter().enumerate() {
+                self.measured[i][j] = v;
+            }
+        }
+    }
+
+    /// What lane `j` shows of `state` (its true one), as `World::observed`.
+    pub(crate) fn observed(&self, j: usize, state: &PlantState) -> PlantState {
+        if !self.sensed {
+            return *state;
+        }
+        let m = &self.measured;
+        PlantState::new(m[0][j], m[1][j], m[2][j], state[3])
+    }
+
+    avx2_dispatched! {
+        /// `World::prepare` and `World::record` of every lane where `flying` is not
+        /// 0: its gust and fault over the coming interval written into `lanes`, its
+        /// filter advanced, one more interval counted.
+        pub fn prepare(&mut self, rules: &RobustRules, flying: &[f64], lanes: &mut DrawnLanes)
+            = prepare_kernel, prepare_avx2;
+    }
+
+    #[inline(always)]
+    fn prepare_kernel(&mut self, rules: &RobustRules, flying: &[f64], lanes: &mut DrawnLanes) {
+        let n = self.intervals.len();
+        let flying = &flying[..n];
+        if let Some(d) = &rules.dryden {
+            let counters = &mut self.counters[..n];
+            for (c, &k) in counters.iter_mut().zip(&self.intervals[..n]) {
+                *c = k + 1;
+            }
+            let [n1, n2, _, _] = &mut self.normals;
+            gauss::fill(&self.gust_key, counters, flying, n1, n2);
+            let (n1, n2) = (&n1[..n], &n2[..n]);
+            let (x0, x1) = (&mut self.gust_x0[..n], &mut self.gust_x1[..n]);
+            let gust_rad = &mut lanes.gust_rad[..n];
+            for j in 0..n {
+                let on = flying[j] != 0.0;
+                let x = [x0[j], x1[j]];
+                let w = d.output(x);
+                let next = d.next(x, [n1[j], n2[j]]);
+                gust_rad[j] = w / AIRSPEED_M_S;
+                x0[j] = if on { next[0] } else { x0[j] };
+                x1[j] = if on { next[1] } else { x1[j] };
+            }
+        }
+        if rules.fault.is_some() {
+            let base_rate_rad_s = rules.plant.elevator.lag().rate_limit_rad_s;
+            let (time, eff, rate) = (
+                &self.fault_time_s[..n],
+                &self.effectiveness_after[..n],
+                &self.rate_limit_after_rad_s[..n],
+            );
+            let intervals_f64 = &self.intervals_f64[..n];
+            let (effectiveness, rate_limit) = (
+                &mut lanes.effectiveness[..n],
+                &mut lanes.rate_limit_rad_s[..n],
+            );
+            for j in 0..n {
+                let failed = intervals_f64[j] * rules.dt_s >= time[j];
+                effectiveness[j] = if failed { eff[j] } else { 1.0 };
+                rate_limit[j] = if failed { rate[j] } else { base_rate_rad_s };
+            }
+        }
+        let (intervals, intervals_f64) = (&mut self.intervals[..n], &mut self.intervals_f64[..n]);
+        for j in 0..n {
+            let on = flying[j] != 0.0;
+            intervals[j] += on as u64;
+            intervals_f64[j] += if on { 1.0 } else { 0.0 };
+        }
+    }
+
+    avx2_dispatched! {
+        /// `World::measure` of every lane where `stepped` is not 0: the state of
+        /// `batch` (the sensors have no delay here) with its bias and fresh noise.
+        pub fn measure(&mut self, rules: &RobustRules, stepped: &[bool], batch: &Batch)
+            = measure_kernel, measure_avx2;
+    }
+
+    #[inline(always)]
+    fn measure_kernel(&mut self, rules: &RobustRules, stepped: &[bool], batch: &Batch) {
+        let Some(spec) = rules.sensor.as_ref() else {
+            return;
+        };
+        let n = self.measurements.len();
+        let stepped_mask = &mut self.mask[..n];
+        for (m, &s) in stepped_mask.iter_mut().zip(&stepped[..n]) {
+            *m = if s { 1.0 } else { 0.0 };
+        }
+        let stepped = &self.mask[..n];
+        let [a, b, c, spare] = &mut self.normals;
+        // `sensor_noise`: pairs 2k and 2k + 1.
+        let counters = &mut self.counters[..n];
+        for (c, &k) in counters.iter_mut().zip(&self.measurements[..n]) {
+            *c = 2 * k;
+        }
+        gauss::fill(&self.sensor_key, counters, stepped, a, b);
+        for c in counters.iter_mut() {
+            *c += 1;
+        }
+        gauss::fill(&self.sensor_key, counters, stepped, c, spare);
+        let states = [&batch.alpha[..n], &batch.theta[..n], &batch.pitch_rate[..n]];
+        for (i, noise) in [&a[..n], &b[..n], &c[..n]].into_iter().enumerate() {
+            let (bias, std) = (spec.bias_deg[i], spec.noise_std_deg[i]);
+            let (x, m) = (states[i], &mut self.measured[i][..n]);
+            for j in 0..n {
+                let v = measured(x[j], bias, std, noise[j]);
+                m[j] = if stepped[j] != 0.0 { v } else { m[j] };
+            }
+        }
+        for (k, &s) in self.measurements[..n].iter_mut().zip(stepped) {
+            *k += (s != 0.0) as u64;
+        }
+    }
+
+    avx2_dispatched! {
+        /// The measured alpha, theta and q of every lane that `stepped` into its row
+        /// of `obs` (`width` wide), as `Rules::observe` writes them (clipped to
+        /// `high`, NaN as 0); the elevator column stays the true one.
+        pub fn write_observations(&self, high: &[f32; 4], width: usize, stepped: &[bool], obs: &mut [f32])
+            = write_observations_kernel, write_observations_avx2;
+    }
+
+    #[inline(always)]
+    fn write_observations_kernel(
+        &self,
+        high: &[f32; 4],
+        width: usize,
+        stepped: &[bool],
+        obs: &mut [f32],
+    ) {
+        let n = self.measurements.len();
+        let (stepped, obs) = (&stepped[..n], &mut obs[..n * width]);
+        // Clipped by column (that vectorises), then stored by row.
+        let mut seen = [[0f32; 3]; 64];
+        for start in (0..n).step_by(seen.len()) {
+            let m = seen.len().min(n - start);
+            for (i, column) in self.measured.iter().enumerate() {
+                let (column, h) = (&column[start..start + m], high[i]);
+                for (s, &v) in seen.iter_mut().zip(column) {
+                    let v = v as f32;
+                    s[i] = if v.is_nan() { 0.0 } else { v.max(-h).min(h) };
+                }
+            }
+            let rows = obs[start * width..(start + m) * width].chunks_exact_mut(width);
+            for ((row, s), &on) in rows.zip(&seen).zip(&stepped[start..start + m]) {
+                if on {
+                    row[..3].copy_from_slice(s);
+                }
+            }
+        }
+    }
+}
