@@ -62,7 +62,7 @@ pub(crate) struct Chunk {
     pub(crate) lanes: DrawnLanes,
     /// The worlds' per-interval draws as lanes, where `AirLanes::serves` the tables
     /// (then the `worlds` hold only each episode's draw).
-    pub(crate) air: Option<AirLanes>,
+    pub(crate) air: Option<Box<AirLanes>>,
 }
 
 /// One chunk's share of a step's outputs.
@@ -157,7 +157,7 @@ impl Chunk {
             for (j, w) in chunk.worlds.iter().enumerate() {
                 air.reset(r, j, w);
             }
-            chunk.air = Some(air);
+            chunk.air = Some(Box::new(air));
         }
         chunk
     }
