@@ -3,18 +3,21 @@
 //! gust) and what its sensors show. A spec without the robustness tables never builds
 //! any of this: its envs step the nominal kernels as they always did.
 //!
-//! - [`rng`]: the episode's random streams;
+//! - [`rng`]: the episode's random streams (its per-episode draws);
+//! - [`gauss`]: its per-interval normals, addressed by counter;
 //! - [`dryden`]: the turbulence filter;
 //! - [`envelope`]: the recovery envelope over many drawn plants;
-//! - [`lanes`]: many drawn plants stepped in one vectorised pass.
+//! - [`lanes`]: many drawn plants stepped in one vectorised pass;
+//! - `air`: their per-interval draws (gusts, faults, sensors) as lanes.
 //!
 //! One `World` steps one episode; the single env and each sub-env of the vector env
 //! hold their own. The single env's `World::interval` is `prepare` (the fault, the
 //! gust's draws), the plant step and `record`; the vector env runs `prepare` per
 //! sub-env, one vectorised pass of the same RK4 with the same dynamics over all of
-//! them ([`lanes`]), then `record` per sub-env. Each sub-env's streams are its own
-//! and drawn in the same order, so sub-env i stays bit for bit the single env
-//! seeded alike.
+//! them ([`lanes`]), then `record` per sub-env; for the tables the built-in ids use,
+//! `air` does `prepare` and `record` of all sub-envs as lanes instead. Each sub-env's
+//! streams are its own and every normal is addressed by its counter, so sub-env i
+//! stays bit for bit the single env seeded alike.
 
 pub(crate) mod air;
 pub mod dryden;
