@@ -20,7 +20,8 @@
 
 use nalgebra::{Matrix4, Vector4};
 
-use f8_plant::{Plant, PlantState};
+use f8_plant::model::Coefficients;
+use f8_plant::{Plant, PlantState, Sensitivities};
 
 /// One step of the dynamics: the next state and the sensitivities of the step, on the
 /// first `state_dim()` components (the others are zero).
@@ -60,6 +61,18 @@ fn truncate(n: usize, dfdx: Matrix4<f64>, dfdu: Vector4<f64>) -> (Matrix4<f64>, 
 pub struct PlantDynamics {
     pub plant: Plant,
     pub straight_through: bool,
+    /// A drawn plant's coefficients (robust training, `crate::drawn`); `None`: the
+    /// published model, stepped by its own kernels.
+    pub coefficients: Option<Coefficients>,
+}
+
+impl PlantDynamics {
+    fn step(&self, plant: &Plant, x: &PlantState, command_rad: f64) -> (PlantState, Sensitivities) {
+        match &self.coefficients {
+            None => plant.step_with_sensitivities(x, command_rad),
+            Some(c) => plant.step_with_sensitivities_of(c, x, command_rad),
+        }
+    }
 }
 
 impl Dynamics for PlantDynamics {
@@ -72,7 +85,7 @@ impl Dynamics for PlantDynamics {
     }
 
     fn transition(&self, x: &PlantState, command_rad: f64) -> Transition {
-        let (next, sens) = self.plant.step_with_sensitivities(x, command_rad);
+        let (next, sens) = self.step(&self.plant, x, command_rad);
         let sens = match self.plant.elevator.actuator {
             f8_plant::Actuator::Lag {
                 tau_s,
@@ -83,7 +96,7 @@ impl Dynamics for PlantDynamics {
                     tau_s,
                     rate_limit_deg_s: None,
                 };
-                free.step_with_sensitivities(x, command_rad).1
+                self.step(&free, x, command_rad).1
             }
             _ => sens,
         };

@@ -5,6 +5,8 @@
 //! - [`fit`]: Levenberg-Marquardt and Adam fits;
 //! - [`dhp`]: the action and critic targets from the plant's exact step sensitivities;
 //! - [`train`]: LQR pre-training and the training cycle;
+//! - [`drawn`]: robust training, each trajectory on a plant drawn from the spec's
+//!   `[uncertainty]`;
 //! - [`policy`]: the policy file and [`Policy`], an `f8_plant::Controller`;
 //! - [`run`]: a training run on disk: the policy, its checkpoint and its lock;
 //! - [`store`]: whole-or-nothing writes and the advisory lock.
@@ -21,6 +23,7 @@
 
 pub mod config;
 pub mod dhp;
+pub mod drawn;
 pub mod fit;
 mod fixed;
 mod gram;

@@ -5,6 +5,10 @@
 //! Every cycle draws from its own random stream (`seed`, stream = cycle), and the
 //! networks and history are the whole state carried between cycles, so a run resumed
 //! from a checkpoint ends bit for bit where an uninterrupted one does.
+//!
+//! On a spec with `[uncertainty]` every trajectory of a cycle flies its own drawn plant
+//! ([`crate::drawn`]); the pre-training (the nominal LQR solution) and the progress
+//! envelope stay on the nominal plant.
 
 use nalgebra::{DMatrix, Matrix4, Vector4};
 use rand::{Rng, SeedableRng};
@@ -20,6 +24,7 @@ use crate::dhp::{
     action_target, costate_targets, policy, rollout, ActionLaw, ActionSearch, Costate, Dynamics,
     LinearAction, LinearCostate, PlantDynamics, Rollout, Utility,
 };
+use crate::drawn::{nominal_spec, TrainingPlants};
 use crate::fit::{fit, Dataset};
 use crate::laws::{ActionNet, CriticNet};
 use crate::net::{Network, Origin};
@@ -124,6 +129,7 @@ impl Problem {
             dynamics: PlantDynamics {
                 plant,
                 straight_through: config.dhp.lag_straight_through,
+                coefficients: None,
             },
             utility: Utility {
                 q,
@@ -251,7 +257,7 @@ impl Trainer {
         let lqr_critic = LinearCostate(p);
         // The LQR law's own envelope bounds the first sampling range.
         trainer.training.pretrain.envelope_deg = envelope(
-            &trainer.spec,
+            &nominal_spec(&trainer.spec),
             &f8_plant::Linear { gain: k },
             &trainer.envelope_options(),
         )
@@ -261,7 +267,7 @@ impl Trainer {
         let mut action_data = Dataset::new(n, 1);
         let mut critic_data = Dataset::new(n, n);
         for x0 in &starts {
-            let r = trainer.fly(&lqr_action, x0);
+            let r = trainer.fly(&trainer.problem.dynamics, &lqr_action, x0);
             for x in trainer.sampled(&r) {
                 let v = lqr_action.preclip(x).clamp(-overshoot, overshoot);
                 action_data.push(&x.as_slice()[..n], &[v]);
@@ -358,11 +364,16 @@ impl Trainer {
             .to_radians()
     }
 
-    fn fly<A: ActionLaw + ?Sized>(&self, action: &A, x0: &PlantState) -> Rollout {
+    fn fly<A: ActionLaw + ?Sized>(
+        &self,
+        dynamics: &PlantDynamics,
+        action: &A,
+        x0: &PlantState,
+    ) -> Rollout {
         let steps = (self.config.sampling.rollout_s / self.spec.dt_s).round() as usize;
         let bound = self.alpha_bound_rad();
         let divergence = self.spec.divergence;
-        rollout(&self.problem.dynamics, action, x0, steps, |x| {
+        rollout(dynamics, action, x0, steps, |x| {
             x[0].abs() > bound || divergence.diverged(x)
         })
     }
@@ -384,14 +395,33 @@ impl Trainer {
         !r.stopped && (0..3).all(|i| last[i].abs() <= tol)
     }
 
-    /// One cycle of the paper.
+    /// One cycle of the paper; on a spec with `[uncertainty]` each trajectory on its
+    /// own drawn plant ([`TrainingPlants`]).
     pub fn run_cycle(&mut self) -> CycleRecord {
+        let plants = TrainingPlants::of(&self.spec, self.seed);
+        self.run_cycle_with(plants.as_ref())
+    }
+
+    /// One cycle, the trajectories on `plants`' draws (`None`: the nominal plant).
+    pub fn run_cycle_with(&mut self, plants: Option<&TrainingPlants>) -> CycleRecord {
         let cycle = self.training.cycles_done + 1;
         let mut rng = cycle_rng(self.seed, cycle as u64);
         let n = self.problem.state_dim();
         let limit = self.problem.dynamics.limit_rad();
         let dhp = self.config.dhp;
         let starts = self.initial_states(&mut rng);
+        let nominal = self.problem.dynamics;
+        let dynamics: Vec<PlantDynamics> = match plants {
+            None => vec![nominal; starts.len()],
+            Some(p) => p
+                .cycle(cycle, starts.len())
+                .into_iter()
+                .map(|c| PlantDynamics {
+                    coefficients: Some(c),
+                    ..nominal
+                })
+                .collect(),
+        };
         let search = ActionSearch {
             grid_points: dhp.action_grid_points,
             iterations: dhp.action_iterations,
@@ -404,12 +434,12 @@ impl Trainer {
         {
             let action = ActionNet::new(&self.action);
             let critic = CriticNet::new(&self.critic);
-            for x0 in &starts {
-                let r = self.fly(&action, x0);
+            for (x0, plant) in starts.iter().zip(&dynamics) {
+                let r = self.fly(plant, &action, x0);
                 for x in self.sampled(&r) {
                     let (u, _) = policy(&action, x, limit);
                     let t = action_target(
-                        &self.problem.dynamics,
+                        plant,
                         &self.problem.utility,
                         &critic,
                         x,
@@ -435,8 +465,8 @@ impl Trainer {
         {
             let action = ActionNet::new(&self.action);
             let critic = CriticNet::new(&self.critic);
-            for x0 in &starts {
-                let r = self.fly(&action, x0);
+            for (x0, plant) in starts.iter().zip(&dynamics) {
+                let r = self.fly(plant, &action, x0);
                 if !self.recoverable(&r) {
                     continue;
                 }
@@ -478,9 +508,14 @@ impl Trainer {
         record
     }
 
-    /// The envelope of the current policy on the progress grid.
+    /// The envelope of the current policy on the progress grid, on the nominal plant.
     pub fn coarse_envelope(&self) -> f64 {
-        envelope(&self.spec, &self.policy(), &self.envelope_options()).alpha0_deg
+        envelope(
+            &nominal_spec(&self.spec),
+            &self.policy(),
+            &self.envelope_options(),
+        )
+        .alpha0_deg
     }
 
     fn envelope_options(&self) -> EnvelopeOptions {

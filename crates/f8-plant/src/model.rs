@@ -216,6 +216,37 @@ impl Model {
         }
         (dfdx, dfdu)
     }
+
+    /// [`Model::jacobians`] of the model with the coefficients `c` (a drawn plant).
+    /// Each term is `jacobians`' own with its literal written as the coefficient it
+    /// comes from, in the same order, so for [`Coefficients::NOMINAL`] the two agree
+    /// bit for bit but in the full model's `3 * 0.63 u^2` (the literal 1.89 is not the
+    /// product's rounding).
+    pub fn jacobians_with(
+        self,
+        c: &Coefficients,
+        x: &Vector3<f64>,
+        elevator_rad: f64,
+    ) -> (Matrix3<f64>, Vector3<f64>) {
+        let (alpha, theta, q, u) = (x[ALPHA], x[THETA], x[PITCH_RATE], elevator_rad);
+        let a2 = alpha * alpha;
+        let mut dfdx = Matrix3::new(-c.z_alpha, 0.0, 1.0, 0.0, 0.0, 1.0, -c.m_alpha, 0.0, -c.m_q);
+        dfdx[(0, 0)] += -2.0 * c.z_alpha2_q * alpha * q - c.z_alpha_q * q
+            + 2.0 * c.z_alpha2 * alpha
+            + 3.0 * c.z_alpha3 * a2;
+        dfdx[(0, 1)] += -0.038 * theta;
+        dfdx[(0, 2)] += -c.z_alpha2_q * a2 - c.z_alpha_q * alpha;
+        dfdx[(2, 0)] += -2.0 * c.m_alpha2 * alpha - 3.0 * c.m_alpha3 * a2;
+        let mut dfdu = Vector3::new(-c.z_elevator, 0.0, -c.m_elevator);
+        if self == Model::Full {
+            let u2 = u * u;
+            dfdx[(0, 0)] += 2.0 * c.z_alpha2_u * alpha * u + c.z_alpha_u2 * u2;
+            dfdx[(2, 0)] += 2.0 * c.m_alpha2_u * alpha * u + c.m_alpha_u2 * u2;
+            dfdu[0] += c.z_alpha2_u * a2 + 2.0 * c.z_alpha_u2 * alpha * u + 3.0 * c.z_u3 * u2;
+            dfdu[2] += c.m_alpha2_u * a2 + 2.0 * c.m_alpha_u2 * alpha * u + 3.0 * c.m_u3 * u2;
+        }
+        (dfdx, dfdu)
+    }
 }
 
 impl std::str::FromStr for Model {

@@ -6,7 +6,7 @@
 //! the last step (an output, not a dynamic state: `state_dim()` is 3); with the lag it
 //! is the actuator's position and `state_dim()` is 4.
 
-use nalgebra::{Matrix4, SMatrix, Vector3, Vector4};
+use nalgebra::{Matrix3, Matrix4, SMatrix, Vector3, Vector4};
 
 use crate::elevator::{Elevator, Lag};
 use crate::isa::avx2_dispatched;
@@ -113,10 +113,15 @@ impl Plant {
         self.dt_s / self.substeps as f64
     }
 
-    /// `(d zdot / dz, d zdot / dc)`.
+    /// `(d zdot / dz, d zdot / dc)`, the aircraft's part from `model_jacobians`.
     #[inline(always)]
-    fn ode_jacobian(&self, z: &Z, c: f64) -> (Matrix4<f64>, Vector4<f64>) {
-        let (dfdx, dfdu) = self.model.jacobians(&Vector3::new(z[0], z[1], z[2]), z[3]);
+    fn ode_jacobian(
+        &self,
+        model_jacobians: impl Fn(&Vector3<f64>, f64) -> (Matrix3<f64>, Vector3<f64>),
+        z: &Z,
+        c: f64,
+    ) -> (Matrix4<f64>, Vector4<f64>) {
+        let (dfdx, dfdu) = model_jacobians(&Vector3::new(z[0], z[1], z[2]), z[3]);
         let (_, drate_dpos, drate_dcmd) = self.elevator.rate(z[3], c);
         let mut j = Matrix4::zeros();
         j.fixed_view_mut::<3, 3>(0, 0).copy_from(&dfdx);
@@ -244,9 +249,55 @@ impl Plant {
         state: &PlantState,
         command_rad: f64,
     ) -> (PlantState, Sensitivities) {
+        let lag = self.elevator.lag();
+        self.sensitivities_by(
+            |x, u| self.model.jacobians(x, u),
+            |z, c, h| by_kind!(self, |FULL, LAG| rk4::substep::<FULL, LAG, false>(lag, z, c, h)),
+            state,
+            command_rad,
+        )
+    }
+
+    /// `step_with_sensitivities` of a drawn plant (`robust::RobustRules::draw`'s
+    /// coefficients) in still air with a sound elevator: the next state is the one the
+    /// drawn plant's env steps to (`robust::World` without turbulence or a fault), and
+    /// the sensitivities are that plant's.
+    pub fn step_with_sensitivities_of(
+        &self,
+        coefficients: &Coefficients,
+        state: &PlantState,
+        command_rad: f64,
+    ) -> (PlantState, Sensitivities) {
+        let lag = self.elevator.lag();
+        self.sensitivities_by(
+            |x, u| self.model.jacobians_with(coefficients, x, u),
+            |z, c, h| {
+                by_kind!(self, |FULL, LAG| {
+                    let dynamics = Disturbed::<FULL> {
+                        coefficients: *coefficients,
+                        gust_rad: 0.0,
+                        effectiveness: 1.0,
+                    };
+                    rk4::substep_with::<Disturbed<FULL>, LAG, false>(dynamics, lag, z, c, h)
+                })
+            },
+            state,
+            command_rad,
+        )
+    }
+
+    /// The RK4 tangent propagation of both: `substep` is the model's RK4 substep,
+    /// `model_jacobians` its ODE's Jacobians.
+    #[inline(always)]
+    fn sensitivities_by(
+        &self,
+        model_jacobians: impl Fn(&Vector3<f64>, f64) -> (Matrix3<f64>, Vector3<f64>),
+        substep: impl Fn(Z, f64, f64) -> rk4::Substep,
+        state: &PlantState,
+        command_rad: f64,
+    ) -> (PlantState, Sensitivities) {
         let c = self.elevator.saturate(command_rad);
         let h = self.h();
-        let lag = self.elevator.lag();
         let has_lag = self.elevator.has_lag();
         let mut z = if has_lag {
             Self::start::<true>(state, c)
@@ -265,7 +316,7 @@ impl Plant {
             t[(3, 4)] = 1.0;
         }
         let stage_tangent = |y: &Z, ty: &Tangent| -> Tangent {
-            let (j, jc) = self.ode_jacobian(y, c);
+            let (j, jc) = self.ode_jacobian(&model_jacobians, y, c);
             let mut tk = j * ty;
             for i in 0..4 {
                 tk[(i, 4)] += jc[i];
@@ -273,9 +324,7 @@ impl Plant {
             tk
         };
         for _ in 0..self.substeps {
-            let s = by_kind!(self, |FULL, LAG| rk4::substep::<FULL, LAG, false>(
-                lag, z, c, h
-            ));
+            let s = substep(z, c, h);
             let [y1, y2, y3, y4] = s.stages;
             let t1 = stage_tangent(&y1, &t);
             let t2 = stage_tangent(&y2, &(t + t1 * (0.5 * h)));
@@ -333,6 +382,74 @@ mod tests {
         assert_eq!(out.state, plant.next_state(&x, 0.1));
         assert_eq!(plant.step_with_sensitivities(&x, 0.1).0, out.state);
         assert!(out.cost > 0.0);
+    }
+
+    /// Every coefficient moved off its nominal value by a different factor.
+    fn drawn() -> Coefficients {
+        let mut c = Coefficients::NOMINAL;
+        for (k, slot) in c.slots().into_iter().enumerate() {
+            *slot *= 1.0 + 0.3 * (1.7 * k as f64 + 0.4).sin();
+        }
+        c
+    }
+
+    /// States (and commands within the lag's rate limit, where the step is smooth).
+    fn smooth_points() -> impl Iterator<Item = (PlantState, f64)> {
+        (0..25).map(|i| {
+            let f = i as f64 / 25.0;
+            let x = Vector4::new(0.7 * f - 0.1, 0.3 - 0.5 * f, (5.0 * f).sin(), 0.3 - 0.5 * f);
+            (x, x[3] + 0.02 * (9.0 * f).cos())
+        })
+    }
+
+    #[test]
+    fn drawn_sensitivities_of_the_nominal_coefficients_are_the_nominal_ones() {
+        for plant in test_plants() {
+            for (x, u) in smooth_points() {
+                let (next, sens) = plant.step_with_sensitivities(&x, u);
+                let (drawn_next, drawn) =
+                    plant.step_with_sensitivities_of(&Coefficients::NOMINAL, &x, u);
+                assert_eq!(drawn_next, next);
+                if plant.model == Model::Affine {
+                    assert_eq!(drawn, sens);
+                } else {
+                    // 3 * 0.63 is not the literal 1.89 to the last bit.
+                    assert!((drawn.dfdx - sens.dfdx).amax() < 1e-14);
+                    assert!((drawn.dfdu - sens.dfdu).amax() < 1e-14);
+                }
+            }
+        }
+    }
+
+    /// The sensitivities of a drawn plant are the derivatives of that plant's own step
+    /// (the env's `step_disturbed` in still air), not the nominal plant's.
+    #[test]
+    fn drawn_sensitivities_are_the_drawn_plants_by_finite_differences() {
+        let c = drawn();
+        for plant in test_plants() {
+            let lag = plant.elevator.lag();
+            let step = |x: &PlantState, u: f64| plant.step_disturbed(&c, 0.0, 1.0, lag, x, u).state;
+            for (x, u) in smooth_points() {
+                let (next, sens) = plant.step_with_sensitivities_of(&c, &x, u);
+                assert_eq!(next, step(&x, u));
+                let h = 1e-6;
+                let mut fd = Matrix4::zeros();
+                for j in 0..plant.state_dim() {
+                    let mut e = Vector4::zeros();
+                    e[j] = h;
+                    fd.set_column(j, &((step(&(x + e), u) - step(&(x - e), u)) / (2.0 * h)));
+                }
+                let fd_u = (step(&x, u + h) - step(&x, u - h)) / (2.0 * h);
+                let n = plant.state_dim();
+                let dfdx = sens.dfdx.view((0, 0), (4, n)).into_owned();
+                let fd_x = fd.view((0, 0), (4, n)).into_owned();
+                assert!((dfdx - fd_x).amax() < 1e-7, "{plant:?} at {x:?}");
+                assert!((sens.dfdu - fd_u).amax() < 1e-7, "{plant:?} at {x:?}");
+                let nominal = plant.step_with_sensitivities(&x, u).1;
+                assert!((nominal.dfdu - sens.dfdu).amax() > 1e-4);
+                assert!((nominal.dfdx - sens.dfdx).amax() > 1e-5);
+            }
+        }
     }
 
     /// The AVX2 build (where this CPU has it) and the portable one compute the same

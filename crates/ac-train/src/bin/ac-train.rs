@@ -283,6 +283,20 @@ fn train(
         return Ok(());
     }
 
+    if trainer.spec.uncertainty.is_some() {
+        warn(format_args!(
+            "{}: robust training, each trajectory on a plant drawn from [uncertainty]\n",
+            trainer.spec.id
+        ));
+    }
+    let untrained = ac_train::drawn::untrained_tables(&trainer.spec);
+    if !untrained.is_empty() {
+        warn(format_args!(
+            "note: {}'s [{}] not flown in training (docs/adaptive-critic.md#robust-training)\n",
+            trainer.spec.id,
+            untrained.join("], [")
+        ));
+    }
     let bar = ProgressBar::new(trainer.config.dhp.cycles as u64);
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:30}] cycle {pos}/{len} {msg}")
