@@ -14,6 +14,14 @@ alpha0, F8StallRobust-v0, practical).
 
     python scripts/robustness.py --ac-policy runs/ac/policy.json        # the committed run
     python scripts/robustness.py --quick --out /tmp/robust              # laws, 5 plants
+    python scripts/robustness.py --only adaptive_critic_robust          # those rows, merged
+
+The controllers: the three laws, the adaptive critic (``--ac-policy``, ``ac-train train
+--seed 0``), the critic trained over F8StallRobust-v0's uncertainty
+(``--ac-robust-policy``, committed in results/agents/), each SB3 algorithm's best agent
+and the optimal open loop. ``--only ALGORITHM ...`` flies only those controllers (by
+the CSV's ``algorithm``) and merges their rows into the report already in ``--out``
+(same plants and seed), redrawing the figures from the whole.
 """
 
 from __future__ import annotations
@@ -30,15 +38,22 @@ import f8stall
 from f8stall.compare.controllers import Controller, classical_controllers, optimal_controller
 from f8stall.compare.optimum import Optimum
 from f8stall.compare.robustness import (
+    ALGORITHM_ORDER,
     ROBUST_ENV_IDS,
     best_agents,
     figure_robust_envelopes,
+    merge_detail,
+    merge_rows,
+    read_robustness_csv,
     robust_rows,
     robustness_csv,
 )
 from f8stall.robust import plot_recovery_probability
 
 CRITERIA = ("practical", "no_departure")
+ROBUST_AC_POLICY = ROOT / "results" / "agents" / "ac-F8StallRobust-v0-seed0" / "policy.json"
+ALGORITHMS = (*ALGORITHM_ORDER, "optimal")
+SB3_ALGORITHMS = ("ppo", "sac", "td3", "tqc", "crossq")
 
 
 # ---------------------------------------------------------------------------------------
@@ -47,6 +62,12 @@ CRITERIA = ("practical", "no_departure")
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--ac-policy", type=Path, default=ROOT / "runs" / "ac" / "policy.json")
+    p.add_argument(
+        "--ac-robust-policy",
+        type=Path,
+        default=ROBUST_AC_POLICY,
+        help="the critic trained on F8StallRobust-v0 (ac-train train --env ...)",
+    )
     p.add_argument("--envelopes", type=Path, default=ROOT / "results" / "envelopes.csv")
     p.add_argument("--optimal", type=Path, default=ROOT / "results" / "optimal.json")
     p.add_argument("--no-sb3", action="store_true", help="no SB3 agents")
@@ -56,9 +77,28 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--criteria", nargs="+", default=list(CRITERIA), choices=CRITERIA)
     p.add_argument("--quick", action="store_true", help="the laws and the open loop, 5 plants")
     p.add_argument("--out", type=Path, default=ROOT / "results")
+    p.add_argument(
+        "--only",
+        nargs="+",
+        choices=ALGORITHMS,
+        metavar="ALGORITHM",
+        help=f"only these controllers, merged into <out>'s report ({', '.join(ALGORITHMS)})",
+    )
     args = p.parse_args(argv)
     if args.quick:
         args.no_sb3, args.ac_policy, args.plants = True, None, min(args.plants, 5)
+        args.ac_robust_policy = None
+    if args.only is not None:
+        only = set(args.only)
+        if "adaptive_critic" not in only:
+            args.ac_policy = None
+        if "adaptive_critic_robust" not in only:
+            args.ac_robust_policy = None
+        if not only & set(SB3_ALGORITHMS):
+            args.no_sb3 = True
+        for name in ("robustness.csv", "robustness.json"):
+            if not (args.out / name).is_file():
+                p.error(f"--only: no report {args.out / name} to merge into (run it whole first)")
     if args.plants < 1:
         p.error(f"--plants {args.plants}: must be at least 1")
     if args.seed < 0:
@@ -69,6 +109,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             p.error(f"--env-ids {env_id}: not a built-in spec ({', '.join(known)})")
     if args.ac_policy is not None and not args.ac_policy.is_file():
         p.error(f"--ac-policy {args.ac_policy}: no such file (ac-train train --out ...)")
+    if args.ac_robust_policy is not None and not args.ac_robust_policy.is_file():
+        p.error(
+            f"--ac-robust-policy {args.ac_robust_policy}: no such file "
+            "(ac-train train --env envs/F8StallRobust-v0.toml --out ...)"
+        )
     if not args.optimal.is_file():
         p.error(f"--optimal {args.optimal}: no such file (scripts/optimal_control.py --out)")
     if not args.no_sb3 and not args.envelopes.is_file():
@@ -80,11 +125,23 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 # 2. The controllers: the laws, the critic, each algorithm's best agent, the open loop
 # ---------------------------------------------------------------------------------------
 def controllers(args: argparse.Namespace, optimum: Optimum) -> list[Controller]:
-    out = classical_controllers()
+    def wanted(algorithm: str) -> bool:
+        return args.only is None or algorithm in args.only
+
+    out = [c for c in classical_controllers() if wanted(c.algorithm)]
     if args.ac_policy is not None:
         policy = f8stall.load_policy(args.ac_policy)
         out.append(
             Controller("adaptive critic", "adaptive critic", policy, algorithm="adaptive_critic")
+        )
+    if args.ac_robust_policy is not None:
+        policy = f8stall.load_policy(args.ac_robust_policy)
+        seed = json.loads(Path(args.ac_robust_policy).read_text())["seed"]
+        name = "adaptive critic (robust-trained)"
+        out.append(
+            Controller(
+                name, "adaptive critic", policy, algorithm="adaptive_critic_robust", seed=seed
+            )
         )
     if not args.no_sb3:
         import torch
@@ -93,11 +150,33 @@ def controllers(args: argparse.Namespace, optimum: Optimum) -> list[Controller]:
 
         torch.set_num_threads(1)  # 2 shared cores: torch's pool only costs here
         for algo, path in best_agents(args.envelopes).items():
+            if not wanted(algo):
+                continue
             agent = load_agent(ROOT / path)
             name = f"{'CrossQ' if algo == 'crossq' else algo.upper()} seed {agent.seed}"
             out.append(Controller(name, "sb3", agent, algorithm=algo, seed=agent.seed))
-    out.append(optimal_controller(optimum))
+    if wanted("optimal"):
+        out.append(optimal_controller(optimum))
     return out
+
+
+def merged(
+    args: argparse.Namespace, rows: list[dict], detail: dict, wall_s: float
+) -> tuple[list[dict], dict, dict]:
+    """``--only``: this run's rows and detail folded into the report in ``--out``; its
+    record keeps the whole run's wall time and lists the merged runs under
+    ``updates``."""
+    record = json.loads((args.out / "robustness.json").read_text())
+    if (record["plants"], record["seed"]) != (args.plants, args.seed):
+        raise ValueError(
+            f"--only: {args.out / 'robustness.json'} has {record['plants']} plants from seed "
+            f"{record['seed']}, this run {args.plants} from {args.seed}"
+        )
+    all_rows = merge_rows(read_robustness_csv(args.out / "robustness.csv"), rows)
+    all_detail = merge_detail(record.pop("detail"), detail, all_rows)
+    update = {"only": list(args.only), "wall_s": round(wall_s, 1)}
+    record["updates"] = [*record.get("updates", []), update]
+    return all_rows, all_detail, record
 
 
 # ---------------------------------------------------------------------------------------
@@ -114,13 +193,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
     wall_s = time.perf_counter() - started
 
     out = args.out
+    record: dict = {"plants": args.plants, "seed": args.seed, "wall_s": round(wall_s, 1)}
+    if args.only is not None:
+        rows, detail, record = merged(args, rows, detail, wall_s)
+    record["detail"] = detail
     write_text_atomically(out / "robustness.csv", robustness_csv(rows))
-    record = {
-        "plants": args.plants,
-        "seed": args.seed,
-        "wall_s": round(wall_s, 1),
-        "detail": detail,
-    }
     write_text_atomically(out / "robustness.json", json.dumps(record, indent=1) + "\n")
 
     criterion = args.criteria[0]

@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
 import sys
 from pathlib import Path
 
@@ -25,7 +26,10 @@ from f8stall.compare.optimum import Optimum, replay_open_loops  # noqa: E402
 from f8stall.compare.robustness import (  # noqa: E402
     best_agents,
     criterion_met,
+    merge_detail,
+    merge_rows,
     open_loop_envelopes,
+    read_robustness_csv,
     robust_rows,
 )
 from f8stall.robust import plant_seeds  # noqa: E402
@@ -151,3 +155,92 @@ def test_bad_arguments_are_named(argv, message, capsys):
     with pytest.raises(SystemExit):
         robustness.parse_args(argv)
     assert message in capsys.readouterr().err
+
+
+ROBUST_AC = ROOT / "results" / "agents" / "ac-F8StallRobust-v0-seed0" / "policy.json"
+
+
+def _row(name, algorithm, env_id, criterion, median):
+    return {
+        "controller": name,
+        "algorithm": algorithm,
+        "seed": None,
+        "env_id": env_id,
+        "criterion": criterion,
+        "plants": 3,
+        "envelope_nominal_deg": 30.0,
+        "envelope_median_deg": median,
+        "envelope_p5_deg": median - 1.0,
+        "wall_s": 1.0,
+    }
+
+
+def test_merge_rows_replaces_in_place_and_adds_in_the_report_s_order():
+    existing = [
+        _row("3rd order", "gj3", "R", "practical", 26.0),
+        _row("adaptive critic", "adaptive_critic", "R", "practical", 37.0),
+        _row("PPO seed 1", "ppo", "R", "practical", 36.0),
+        _row("optimal open loop", "optimal", "R", "practical", 0.0),
+    ]
+    new = [
+        _row("adaptive critic (robust-trained)", "adaptive_critic_robust", "R", "practical", 38),
+        _row("3rd order", "gj3", "R", "practical", 26.5),
+    ]
+    merged = merge_rows(existing, new)
+    assert [(r["controller"], r["envelope_median_deg"]) for r in merged] == [
+        ("3rd order", 26.5),
+        ("adaptive critic", 37.0),
+        ("adaptive critic (robust-trained)", 38),
+        ("PPO seed 1", 36.0),
+        ("optimal open loop", 0.0),
+    ]
+    detail = merge_detail(
+        {"3rd order": {"R": {"practical": {"envelopes_deg": [1.0]}}}},
+        {"3rd order": {"R": {"no_departure": {"envelopes_deg": [2.0]}}}},
+        merged,
+    )
+    assert list(detail) == [r["controller"] for r in merged]
+    assert detail["3rd order"]["R"] == {
+        "practical": {"envelopes_deg": [1.0]},
+        "no_departure": {"envelopes_deg": [2.0]},
+    }
+
+
+def test_only_flies_the_named_controllers_and_merges_them_into_the_report(out, tmp_path):
+    merged_out = tmp_path / "merged"
+    shutil.copytree(out, merged_out)
+    before = read_robustness_csv(merged_out / "robustness.csv")
+    robustness.main(["--only", "adaptive_critic_robust", "--plants", "3", "--out", str(merged_out)])
+    rows = read_robustness_csv(merged_out / "robustness.csv")
+    new = [r for r in rows if r["algorithm"] == "adaptive_critic_robust"]
+    assert [(r["env_id"], r["criterion"]) for r in new] == [
+        (e, c)
+        for c in ("practical", "no_departure")
+        for e in ("F8StallRobust-v0", "F8StallFault-v0")
+    ]
+    # Every row of the laws and the open loop is the one before, the critic's before
+    # the open loop's.
+    assert [r for r in rows if r not in new] == before
+    assert [r["algorithm"] for r in rows][-8:] == ["adaptive_critic_robust"] * 4 + ["optimal"] * 4
+    policy = f8stall.load_policy(ROBUST_AC)
+    r = f8stall.robust_envelope(policy, "F8StallRobust-v0", 3, 0)
+    assert new[0]["envelope_median_deg"] == round(r["median_deg"], 4)
+    assert new[0]["seed"] == 0
+    record = json.loads((merged_out / "robustness.json").read_text())
+    name = "adaptive critic (robust-trained)"
+    assert (
+        record["detail"][name]["F8StallRobust-v0"]["practical"]["envelopes_deg"]
+        == (r["envelopes_deg"])
+    )
+    assert record["updates"][0]["only"] == ["adaptive_critic_robust"]
+    assert "3rd order" in record["detail"]
+    assert (merged_out / "figures" / "robust_envelopes.png").read_bytes()[:8] == PNG_MAGIC
+
+
+def test_only_refuses_a_report_of_other_plants(out, tmp_path):
+    merged_out = tmp_path / "other"
+    shutil.copytree(out, merged_out)
+    with pytest.raises(ValueError, match="3 plants from seed 0, this run 4"):
+        robustness.main(["--only", "gj3", "--plants", "4", "--out", str(merged_out)])
+    with pytest.raises(SystemExit):
+        robustness.parse_args(["--only", "gj3", "--out", str(tmp_path / "none")])

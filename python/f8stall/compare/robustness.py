@@ -3,12 +3,17 @@ envelopes over drawn plants (``f8stall.robust_envelope``), one row per controlle
 and criterion, for ``results/robustness.csv`` and its figures.
 
 The controllers are the comparison's (``f8stall.compare.controllers``): the three laws,
-the adaptive critic, the best SB3 agent of each algorithm (``best_agents``: its best seed
-on the nominal practical envelope in ``results/envelopes.csv``) and the optimal open loop,
+the adaptive critic, the adaptive critic trained over F8StallRobust-v0's uncertainty
+(``ac-train train --env F8StallRobust-v0``), the best SB3 agent of each algorithm
+(``best_agents``: its best seed on the nominal practical envelope in
+``results/envelopes.csv``) and the optimal open loop,
 which is the nominal plant's u*, replayed unchanged on each drawn plant: it shows what
 feedback buys. It exists only at the alpha0s the optimum was solved at, so its envelope
 on a plant is the highest of those (from the lowest up, every one meeting the
 criterion), and 0 where the lowest fails.
+
+``merge_rows`` and ``merge_detail`` fold the rows of some controllers (``scripts/
+robustness.py --only``) into a report computed before.
 """
 
 from __future__ import annotations
@@ -36,7 +41,10 @@ __all__ = [
     "best_agents",
     "criterion_met",
     "figure_robust_envelopes",
+    "merge_detail",
+    "merge_rows",
     "open_loop_envelopes",
+    "read_robustness_csv",
     "robust_rows",
     "robustness_csv",
 ]
@@ -57,6 +65,22 @@ ROBUST_COLUMNS = (
 )
 
 Row = dict[str, Any]
+
+# The report's controllers by algorithm, in the report's order (the SB3 agents as
+# f8stall.sb3.ALGORITHMS lists them); an algorithm not named here goes before the
+# open loop.
+ALGORITHM_ORDER = (
+    "lqr",
+    "gj2",
+    "gj3",
+    "adaptive_critic",
+    "adaptive_critic_robust",
+    "ppo",
+    "sac",
+    "td3",
+    "tqc",
+    "crossq",
+)
 
 
 def best_agents(envelopes_csv: Path) -> dict[str, str]:
@@ -209,3 +233,56 @@ def figure_robust_envelopes(
     axes[0].legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def read_robustness_csv(path: Path) -> list[Row]:
+    """The rows of a ``robustness.csv``, typed as ``robust_rows`` makes them."""
+    rows = []
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        if reader.fieldnames != list(ROBUST_COLUMNS):
+            raise ValueError(f"{path}: columns {reader.fieldnames}, expected {ROBUST_COLUMNS}")
+        for r in reader:
+            row: Row = dict(r)
+            row["seed"] = int(r["seed"]) if r["seed"] else None
+            row["plants"] = int(r["plants"])
+            for c in ROBUST_COLUMNS[6:]:
+                row[c] = float(r[c])
+            rows.append(row)
+    return rows
+
+
+def _rank(algorithm: str) -> int:
+    if algorithm == "optimal":
+        return len(ALGORITHM_ORDER) + 1
+    if algorithm in ALGORITHM_ORDER:
+        return ALGORITHM_ORDER.index(algorithm)
+    return len(ALGORITHM_ORDER)
+
+
+def merge_rows(existing: Sequence[Row], new: Sequence[Row]) -> list[Row]:
+    """``existing`` with each row of ``new`` in place of the one of the same controller,
+    spec and criterion (or added), the controllers in the report's order
+    (``ALGORITHM_ORDER``, then the open loop), each one's rows as they were made."""
+    key = lambda r: (r["controller"], r["env_id"], r["criterion"])  # noqa: E731
+    replaced = {key(r): r for r in new}
+    merged = [replaced.pop(key(r), r) for r in existing]
+    merged.extend(r for r in new if key(r) in replaced)
+    first = {}
+    for i, r in enumerate(merged):
+        first.setdefault(r["controller"], i)
+    return sorted(merged, key=lambda r: (_rank(r["algorithm"]), first[r["controller"]]))
+
+
+def merge_detail(
+    existing: Mapping[str, Any], new: Mapping[str, Any], rows: Sequence[Row]
+) -> dict[str, Any]:
+    """The per-plant detail of ``merge_rows``' report: ``new``'s entries over
+    ``existing``'s, per controller, spec and criterion, in the rows' order."""
+    merged: dict[str, Any] = {}
+    for name in dict.fromkeys(r["controller"] for r in rows):
+        merged[name] = {}
+        for source in (existing.get(name, {}), new.get(name, {})):
+            for env_id, by_criterion in source.items():
+                merged[name].setdefault(env_id, {}).update(by_criterion)
+    return merged
