@@ -450,7 +450,15 @@ mod tests {
             seen.push(id.to_string());
         }
         seen.sort();
-        assert_eq!(seen, ["F8Stall-v0", "F8StallFull-v0", "F8StallLag-v0"]);
+        assert_eq!(
+            seen,
+            [
+                "F8Stall-v0",
+                "F8StallFull-v0",
+                "F8StallLag-v0",
+                "F8StallRobust-v0"
+            ]
+        );
     }
 
     #[test]

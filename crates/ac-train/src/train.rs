@@ -438,14 +438,7 @@ impl Trainer {
                 let r = self.fly(plant, &action, x0);
                 for x in self.sampled(&r) {
                     let (u, _) = policy(&action, x, limit);
-                    let t = action_target(
-                        plant,
-                        &self.problem.utility,
-                        &critic,
-                        x,
-                        u,
-                        &search,
-                    );
+                    let t = action_target(plant, &self.problem.utility, &critic, x, u, &search);
                     action_sq += (action.preclip(x) - t.preclip).powi(2);
                     action_data.push(&x.as_slice()[..n], &[t.preclip]);
                 }

@@ -121,7 +121,8 @@ fn robust_training_trains_on_the_drawn_plants_and_repeats_bit_for_bit() {
 fn the_pretraining_and_the_progress_envelope_are_the_nominal_plants() {
     // The Robust id is F8Stall-v0 with the tables: its pre-training fits the nominal
     // LQR solution on nominal trajectories, the same networks to the bit.
-    let nominal = Trainer::new(&EnvSpec::builtin("F8Stall-v0").unwrap(), &small_config(), 2).unwrap();
+    let nominal =
+        Trainer::new(&EnvSpec::builtin("F8Stall-v0").unwrap(), &small_config(), 2).unwrap();
     let t = Trainer::new(&robust(), &small_config(), 2).unwrap();
     assert_eq!(t.action, nominal.action);
     assert_eq!(t.critic, nominal.critic);
@@ -138,7 +139,10 @@ fn nominal_draws_train_exactly_as_the_nominal_plant() {
         ..EnvSpec::builtin("F8Stall-v0").unwrap()
     };
     let plants = TrainingPlants::of(&spec, 4).unwrap();
-    assert!(plants.cycle(1, 8).iter().all(|c| *c == Coefficients::NOMINAL));
+    assert!(plants
+        .cycle(1, 8)
+        .iter()
+        .all(|c| *c == Coefficients::NOMINAL));
     let drawn = trained(&spec, 4);
     let nominal = train_with(Trainer::new(&spec, &small_config(), 4).unwrap(), None);
     assert_eq!(drawn, nominal);
@@ -156,7 +160,10 @@ fn the_targets_use_the_drawn_plants_step_and_sensitivities() {
     let plants = TrainingPlants::of(&spec, 0).unwrap();
     let seed = plants.seeds(1, 4)[2];
     let coefficients = plants.cycle(1, 4)[2];
-    let nominal = Trainer::new(&spec, &small_config(), 0).unwrap().problem.dynamics;
+    let nominal = Trainer::new(&spec, &small_config(), 0)
+        .unwrap()
+        .problem
+        .dynamics;
     let dynamics = PlantDynamics {
         coefficients: Some(coefficients),
         ..nominal

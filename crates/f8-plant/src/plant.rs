@@ -252,7 +252,11 @@ impl Plant {
         let lag = self.elevator.lag();
         self.sensitivities_by(
             |x, u| self.model.jacobians(x, u),
-            |z, c, h| by_kind!(self, |FULL, LAG| rk4::substep::<FULL, LAG, false>(lag, z, c, h)),
+            |z, c, h| {
+                by_kind!(self, |FULL, LAG| rk4::substep::<FULL, LAG, false>(
+                    lag, z, c, h
+                ))
+            },
             state,
             command_rad,
         )

@@ -264,11 +264,14 @@ def merge_rows(existing: Sequence[Row], new: Sequence[Row]) -> list[Row]:
     """``existing`` with each row of ``new`` in place of the one of the same controller,
     spec and criterion (or added), the controllers in the report's order
     (``ALGORITHM_ORDER``, then the open loop), each one's rows as they were made."""
-    key = lambda r: (r["controller"], r["env_id"], r["criterion"])  # noqa: E731
+
+    def key(r: Row) -> tuple[str, str, str]:
+        return (r["controller"], r["env_id"], r["criterion"])
+
     replaced = {key(r): r for r in new}
     merged = [replaced.pop(key(r), r) for r in existing]
     merged.extend(r for r in new if key(r) in replaced)
-    first = {}
+    first: dict[str, int] = {}
     for i, r in enumerate(merged):
         first.setdefault(r["controller"], i)
     return sorted(merged, key=lambda r: (_rank(r["algorithm"]), first[r["controller"]]))
