@@ -6,6 +6,8 @@
 //! - [`dhp`]: the action and critic targets from the plant's exact step sensitivities;
 //! - [`train`]: LQR pre-training and the training cycle;
 //! - [`policy`]: the policy file and [`Policy`], an `f8_plant::Controller`;
+//! - [`adapt`]: [`AdaptingPolicy`], the policy adapting online (incremental DHP on
+//!   the [`rls`] model), an `f8_plant::StatefulController`;
 //! - [`run`]: a training run on disk: the policy, its checkpoint and its lock;
 //! - [`store`]: whole-or-nothing writes and the advisory lock.
 //!
@@ -19,6 +21,7 @@
 //! # let _ = metrics;
 //! ```
 
+pub mod adapt;
 pub mod config;
 pub mod dhp;
 pub mod fit;
@@ -28,10 +31,12 @@ pub mod laws;
 pub mod net;
 pub mod policy;
 mod quote;
+pub mod rls;
 pub mod run;
 pub mod store;
 pub mod train;
 
+pub use adapt::{AdaptConfig, AdaptError, AdaptingPolicy};
 pub use config::{ConfigError, TrainConfig};
 pub use policy::{FormatError, Policy, PolicyError, PolicyFile};
 pub use run::{Run, RunError, RunFiles};

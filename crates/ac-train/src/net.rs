@@ -540,6 +540,7 @@ impl Prepared {
 }
 
 /// A prepared network with the trim terms of its weight Jacobian.
+#[derive(Debug, Clone, PartialEq)]
 pub struct PreparedWeights {
     pub prepared: Prepared,
     at_zero: Vec<f64>,

@@ -23,6 +23,7 @@ mod rk4;
 pub mod robust;
 mod sine;
 pub mod spec;
+pub mod stateful;
 
 pub use controller::{classical, Controller, GarrardJordan, Linear};
 pub use elevator::{Actuator, Elevator};
@@ -33,3 +34,4 @@ pub use plant::{Plant, PlantState, Sensitivities, StepOutput};
 pub use protocol::{run, run_from_alpha, simulate, Metrics, Recorder, STALL_ALPHA_DEG};
 pub use region::{region, region_of, Axis, Plane, RegionError, RegionMap, RegionOptions};
 pub use spec::{EnvSpec, SpecError};
+pub use stateful::{fly_stateful, StatefulController, StatefulPolicy};
