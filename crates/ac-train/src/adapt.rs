@@ -41,8 +41,9 @@ pub struct AdaptConfig {
     pub forgetting: f64,
     /// The prior's covariance, `p0 I`: how little the nominal Jacobians are trusted.
     pub initial_covariance: f64,
-    /// A transition updates the model only when its regressor `[dx, du]` is at least
-    /// this long (rad, rad/s): below it the sensor noise would dominate the increments.
+    /// A transition updates the model, and the networks step, only when its regressor
+    /// `[dx, du]` is at least this long (rad, rad/s): below it the sensor noise would
+    /// dominate the increments.
     pub excitation: f64,
     /// Excited samples the model takes before the networks move.
     pub warmup_updates: usize,
@@ -60,10 +61,10 @@ impl Default for AdaptConfig {
         AdaptConfig {
             forgetting: 0.995,
             initial_covariance: 1e3,
-            excitation: 1e-3,
+            excitation: 0.01,
             warmup_updates: 10,
-            critic_rate: 0.01,
-            actor_rate: 0.01,
+            critic_rate: 0.001,
+            actor_rate: 0.001,
             max_weight_change: 0.2,
         }
     }
@@ -384,13 +385,17 @@ impl StatefulController for AdaptingPolicy {
         let mut increment = None;
         if let Some(last) = self.last {
             let dx = x - last.x;
+            let mut excited = false;
             if let Some((dx_before, du_before)) = last.increment {
                 let excitation = (dx_before.norm_squared() + du_before * du_before).sqrt();
-                if excitation >= self.config.excitation {
+                excited = excitation >= self.config.excitation;
+                if excited {
                     self.model.update(&dx_before, du_before, &dx);
                 }
             }
-            if self.model.updates() >= self.config.warmup_updates {
+            // Near trim the measured increments are the sensors' noise: the networks
+            // learn only from the transitions the model learns from.
+            if excited && self.model.updates() >= self.config.warmup_updates {
                 self.critic_step(&last, &x);
                 self.action_step(&last, &x);
                 self.steps += 1;
