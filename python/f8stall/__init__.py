@@ -17,6 +17,7 @@ from f8stall.policies import (
     GarrardJordanPolicy,
     LinearPolicy,
     NativePolicy,
+    OnlineAdaptiveCriticPolicy,
     classical_policies,
     load_policy,
 )
@@ -48,6 +49,7 @@ ENV_IDS = register_envs()
 
 __all__ = [
     "AdaptiveCriticPolicy",
+    "OnlineAdaptiveCriticPolicy",
     "ENV_IDS",
     "F8StallEnv",
     "F8StallVectorEnv",

@@ -17,7 +17,7 @@ import numpy as np
 from f8stall import _native
 from f8stall._initial import state_from_options
 from f8stall._spec import make_spec
-from f8stall.policies import NativePolicy
+from f8stall.policies import NativePolicy, OnlineAdaptiveCriticPolicy
 from f8stall.typing import EnvelopeResult, ProtocolResult
 
 Criterion = Literal["strict", "practical", "no_departure"]
@@ -45,7 +45,7 @@ def decision_kwargs(policy: Any, env_kwargs: dict[str, Any]) -> dict[str, Any]:
 
 def _flown(policy: Any) -> Any:
     """What the native side flies: the controller of a native policy, else the policy."""
-    if isinstance(policy, NativePolicy):
+    if isinstance(policy, (NativePolicy, OnlineAdaptiveCriticPolicy)):
         return policy.native_controller
     return policy
 

@@ -5,6 +5,7 @@
 use pyo3::prelude::*;
 
 mod action;
+mod adapt;
 mod controller;
 mod env;
 mod errors;
@@ -25,8 +26,10 @@ fn f8stall_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::EnvCore>()?;
     m.add_class::<vector::VectorCore>()?;
     m.add_class::<controller::NativeController>()?;
+    m.add_class::<adapt::AdaptingController>()?;
     m.add_function(wrap_pyfunction!(spec::builtin_spec_ids, m)?)?;
     m.add_function(wrap_pyfunction!(policy::load_policy, m)?)?;
+    m.add_function(wrap_pyfunction!(adapt::load_adapting_policy, m)?)?;
     m.add_function(wrap_pyfunction!(protocol::run_protocol, m)?)?;
     m.add_function(wrap_pyfunction!(protocol::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(protocol::envelope, m)?)?;

@@ -4,13 +4,14 @@
 //! observations the env shows.
 
 use f8_plant::env::{fly_batch_seeded, BatchPolicy, ControllerPolicy, FlyError, PolicyInput};
-use f8_plant::{Criterion, EnvelopeOptions, PlantState};
+use f8_plant::{Criterion, EnvelopeOptions, PlantState, StatefulPolicy};
 use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use crate::action;
+use crate::adapt::AdaptingController;
 use crate::controller::NativeController;
 use crate::errors::{env_error, envelope_error};
 use crate::metrics::{flight_dict, metrics_dict};
@@ -144,6 +145,11 @@ pub fn run_protocol<'py>(
             )
         })
         .map_err(never)?
+    } else if let Ok(a) = policy.cast::<AdaptingController>() {
+        let mut flown = StatefulPolicy::new(a.get().prototype().clone());
+        let spec = &spec.inner;
+        py.detach(|| fly_batch_seeded(spec, &initial, &seeds, &mut flown))
+            .map_err(never)?
     } else {
         fly_batch_seeded(
             &spec.inner,
@@ -231,6 +237,11 @@ pub fn envelope<'py>(
         let s = &spec.inner;
         py.detach(|| f8_plant::envelope_of(s, &mut ControllerPolicy(c.controller()), &options))
             .map_err(never)?
+    } else if let Ok(a) = policy.cast::<AdaptingController>() {
+        let mut flown = StatefulPolicy::new(a.get().prototype().clone());
+        let s = &spec.inner;
+        py.detach(|| f8_plant::envelope_of(s, &mut flown, &options))
+            .map_err(never)?
     } else {
         f8_plant::envelope_of(&spec.inner, &mut PyPolicy::new(policy.clone())?, &options)
             .map_err(fly_error)?
@@ -276,6 +287,12 @@ pub fn robust_envelope<'py>(
                 &seeds,
                 &options,
             )
+        })
+        .map_err(never)?
+    } else if let Ok(a) = policy.cast::<AdaptingController>() {
+        let mut flown = StatefulPolicy::new(a.get().prototype().clone());
+        py.detach(|| {
+            f8_plant::robust::envelope::robust_envelope_of(s, &mut flown, &seeds, &options)
         })
         .map_err(never)?
     } else {
