@@ -9,6 +9,7 @@ import numpy.typing as npt
 from f8stall.typing import EnvelopeResult, EpisodeMetrics, ProtocolResult
 
 __all__ = [
+    "AdaptingController",
     "EnvCore",
     "MAX_ENVS",
     "METRIC_NAMES",
@@ -19,6 +20,7 @@ __all__ = [
     "VectorCore",
     "builtin_spec_ids",
     "envelope",
+    "load_adapting_policy",
     "load_policy",
     "recovery_region",
     "robust_envelope",
