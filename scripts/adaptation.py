@@ -23,7 +23,7 @@ from pathlib import Path
 
 from common import ROOT, write_text_atomically
 
-from f8stall.compare.adaptation import adaptation_csv, adaptation_rows
+from f8stall.compare.adaptation import ALPHA0_DEG, adaptation_csv, adaptation_rows
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -37,12 +37,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default=None,
         help="parameters, e.g. '{\"actor_rate\": 0.003}'",
     )
+    p.add_argument(
+        "--alpha0-deg", type=float, nargs="+", default=list(ALPHA0_DEG), help="the starts"
+    )
     p.add_argument("--out", type=Path, default=ROOT / "results")
     args = p.parse_args(argv)
     if args.plants < 1:
         p.error(f"--plants {args.plants}: must be at least 1")
     if args.seed < 0:
         p.error(f"--seed {args.seed}: must be non-negative")
+    if any(not 0.0 <= a <= 45.0 for a in args.alpha0_deg):
+        p.error(f"--alpha0-deg {args.alpha0_deg}: each in [0, 45]")
     if not args.ac_policy.is_file():
         p.error(f"--ac-policy {args.ac_policy}: no such file (ac-train train --seed 0 --out ...)")
     if args.adaptation is not None and not isinstance(args.adaptation, dict):
@@ -53,7 +58,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     start = time.perf_counter()
-    rows = adaptation_rows(args.ac_policy, args.plants, args.seed, args.adaptation)
+    rows = adaptation_rows(args.ac_policy, args.plants, args.seed, args.adaptation, args.alpha0_deg)
     args.out.mkdir(parents=True, exist_ok=True)
     text = adaptation_csv(rows)
     write_text_atomically(args.out / "adaptation.csv", text)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import f8stall
-from f8stall.compare.adaptation import COLUMNS, adaptation_csv, adaptation_rows
+from f8stall.compare.adaptation import COLUMNS, adaptation_csv, adaptation_rows, practical
 
 #: The tiny test policy's flights (to about 25 deg) move less per interval than the
 #: deep stalls the default threshold is set for.
@@ -103,3 +103,9 @@ def test_adaptation_table(ac_tiny_policy):
     for r in rows:
         assert r["plants"] == 2 and 0.0 <= r["recovered_fraction"] <= 1.0 and r["median_J"] > 0
     assert adaptation_csv(rows).splitlines()[0] == ",".join(COLUMNS)
+
+
+def test_practical_reads_the_native_metrics():
+    assert practical({"recovery_time_s": 4.2, "diverged": False})
+    assert not practical({"recovery_time_s": float("nan"), "diverged": False})
+    assert not practical({"recovery_time_s": float("nan"), "diverged": True})

@@ -11,6 +11,7 @@ reset controller.
 
 from __future__ import annotations
 
+import math
 import statistics
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -43,18 +44,26 @@ CASES: tuple[tuple[str, str, Mapping[str, Any]], ...] = (
 
 
 def practical(flight: Mapping[str, Any]) -> bool:
-    """Never diverged, inside the 1 deg band at the end (``Criterion::Practical``)."""
-    return flight["recovery_time_s"] is not None
+    """Never diverged, inside the 1 deg band at the end (``Criterion::Practical``; the
+    native metrics give a NaN recovery time where the flight does not end in the
+    band)."""
+    t = flight["recovery_time_s"]
+    return not flight["diverged"] and t is not None and not math.isnan(t)
 
 
 def fly_case(
-    policy: Any, env_id: str, env_kwargs: Mapping[str, Any], plants: int, seed: int
+    policy: Any,
+    env_id: str,
+    env_kwargs: Mapping[str, Any],
+    plants: int,
+    seed: int,
+    alpha0_deg: Sequence[float] = ALPHA0_DEG,
 ) -> list[Any]:
-    """The flights of ``policy`` on plants ``0..plants`` from each of ``ALPHA0_DEG``."""
+    """The flights of ``policy`` on plants ``0..plants`` from each of ``alpha0_deg``."""
     spec = make_spec(env_id, dict(env_kwargs))
     seeds = plant_seeds(spec, plants, seed)
-    states = [[float(np.radians(a)), 0.0, 0.0] for _ in seeds for a in ALPHA0_DEG]
-    flight_seeds = [s for s in seeds for _ in ALPHA0_DEG]
+    states = [[float(np.radians(a)), 0.0, 0.0] for _ in seeds for a in alpha0_deg]
+    flight_seeds = [s for s in seeds for _ in alpha0_deg]
     return list(_native.run_protocol(spec, _flown(policy), states, flight_seeds))
 
 
@@ -63,8 +72,10 @@ def adaptation_rows(
     plants: int = 100,
     seed: int = 0,
     adaptation: Mapping[str, Any] | None = None,
+    alpha0_deg: Sequence[float] = ALPHA0_DEG,
 ) -> list[dict[str, Any]]:
-    """One row per policy (``frozen``, ``online``) and case: ``COLUMNS``."""
+    """One row per policy (``frozen``, ``online``) and case: ``COLUMNS``, over the plants
+    and ``alpha0_deg``."""
     policies = (
         ("frozen", f8stall.load_policy(policy_path)),
         ("online", f8stall.load_policy(policy_path, adapt=True, adaptation=adaptation)),
@@ -72,7 +83,7 @@ def adaptation_rows(
     rows = []
     for env_id, fault, kwargs in CASES:
         for name, policy in policies:
-            flights = fly_case(policy, env_id, kwargs, plants, seed)
+            flights = fly_case(policy, env_id, kwargs, plants, seed, alpha0_deg)
             rows.append(
                 {
                     "policy": name,
