@@ -122,3 +122,37 @@ fn bad_parameters_are_named() {
     assert_eq!(c.actor_rate, 0.0);
     assert_eq!(c.forgetting, AdaptConfig::default().forgetting);
 }
+
+mod property {
+    use super::*;
+    use proptest::prelude::*;
+    use std::sync::OnceLock;
+
+    fn shared() -> &'static Policy {
+        static POLICY: OnceLock<Policy> = OnceLock::new();
+        POLICY.get_or_init(policy)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(12))]
+        /// Any start, plant and id: the same flight twice, and the same flight as
+        /// flight 1 of a batch beside another.
+        #[test]
+        fn same_seed_same_flight_anywhere(
+            alpha0 in 5.0f64..24.0,
+            seed in any::<u64>(),
+            robust in any::<bool>(),
+        ) {
+            let id = if robust { "F8StallRobust-v0" } else { "F8StallFault-v0" };
+            let spec = EnvSpec::builtin(id).unwrap();
+            let mut online = AdaptingPolicy::new(shared(), config()).unwrap();
+            let start = alpha_state(alpha0);
+            let alone = fly_stateful(&spec, &mut online, &start, seed);
+            prop_assert_eq!(fly_stateful(&spec, &mut online, &start, seed), alone);
+            let mut batch = StatefulPolicy::new(AdaptingPolicy::new(shared(), config()).unwrap());
+            let starts = [alpha_state(20.0), start];
+            let flights = fly_batch_seeded(&spec, &starts, &[seed ^ 1, seed], &mut batch).unwrap();
+            prop_assert_eq!(flights[1], alone);
+        }
+    }
+}

@@ -104,3 +104,73 @@ pub fn fly_stateful(
         episode_return: env.episode_return(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller::GarrardJordan;
+    use crate::env::fly::{fly_batch_seeded, ControllerPolicy};
+    use crate::protocol::{alpha_state, fly_seeded};
+
+    /// A controller with memory: the law's command plus a term that grows each
+    /// interval, so a missed reset shows in the flight.
+    #[derive(Clone)]
+    struct Drifting {
+        law: GarrardJordan,
+        intervals: u32,
+    }
+
+    impl StatefulController for Drifting {
+        fn name(&self) -> &str {
+            "drifting"
+        }
+        fn reset(&mut self) {
+            self.intervals = 0;
+        }
+        fn command(&mut self, measured: &PlantState) -> f64 {
+            self.intervals += 1;
+            Controller::command(&self.law, measured) + 1e-5 * f64::from(self.intervals)
+        }
+    }
+
+    #[test]
+    fn a_stateless_controller_flies_as_before() {
+        let spec = EnvSpec::builtin("F8StallRobust-v0").unwrap();
+        let law = GarrardJordan::third_order();
+        let starts = [alpha_state(20.0), alpha_state(26.0)];
+        let seeds = [4, 9];
+        let before = fly_batch_seeded(&spec, &starts, &seeds, &mut ControllerPolicy(&law)).unwrap();
+        let now = fly_batch_seeded(
+            &spec,
+            &starts,
+            &seeds,
+            &mut StatefulPolicy::new(law.clone()),
+        )
+        .unwrap();
+        assert_eq!(before, now);
+        for (k, f) in before.iter().enumerate() {
+            let mut c = law.clone();
+            assert_eq!(fly_stateful(&spec, &mut c, &starts[k], seeds[k]), *f);
+            assert_eq!(fly_seeded(&spec, &law, &starts[k], seeds[k]), *f);
+        }
+    }
+
+    #[test]
+    fn each_flight_starts_from_a_reset_controller() {
+        let spec = EnvSpec::builtin("F8StallFault-v0").unwrap();
+        let mut c = Drifting {
+            law: GarrardJordan::third_order(),
+            intervals: 0,
+        };
+        let start = alpha_state(22.0);
+        let alone = fly_stateful(&spec, &mut c, &start, 5);
+        assert_eq!(fly_stateful(&spec, &mut c, &start, 5), alone);
+        let mut batch = StatefulPolicy::new(c.clone());
+        let starts = [alpha_state(15.0), start];
+        for _ in 0..2 {
+            let flights = fly_batch_seeded(&spec, &starts, &[1, 5], &mut batch).unwrap();
+            assert_eq!(flights[1], alone);
+        }
+        assert!(batch.flight(1).is_some_and(|c| c.intervals > 0));
+    }
+}
