@@ -75,6 +75,14 @@ def test_rows_are_reset_one_by_one(ac_tiny_policy):
     assert b[0, 0] == a0[0, 0]  # row 0 was reset
     with pytest.raises(ValueError, match="episode_start has 1 entries for 2"):
         p.predict(obs, episode_start=np.array([True]))
+    with pytest.raises(ValueError, match="observation 1 holds NaN"):
+        p.predict(np.array([[0.1, 0.0, 0.0], [np.nan, 0.0, 0.0]]))
+    with pytest.raises(ValueError, match=r"shape \[2, 5\]"):
+        p.predict(np.zeros((2, 5)))
+    with pytest.raises(TypeError, match="numpy array"):
+        p.native_controller.actions([[0.1, 0.0, 0.0]], 0.4)
+    with pytest.raises(ValueError, match="elevator_limit_rad = -1"):
+        p.native_controller.actions(obs, -1.0)
 
 
 @pytest.mark.slow
