@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """The adaptation table: the adaptive critic's policy frozen and adapting online
 (``f8stall.load_policy(path, adapt=True)``) over the same drawn plants of
-F8StallFault-v0 (its effectiveness loss, and a stuck elevator), and F8StallRobust-v0,
-by the practical criterion from alpha0 = 25, 30, 33 deg. The library is
-``f8stall.compare.adaptation``.
+F8StallFault-v0 (its effectiveness loss, a severe one, and a stuck elevator), and
+F8StallRobust-v0, by the practical criterion from alpha0 = 25, 30, 33 deg. The library
+is ``f8stall.compare.adaptation``.
 
 Writes ``<out>/adaptation.csv``: ``policy`` (frozen, online), ``env_id``, ``fault``,
 ``plants``, ``recovered_fraction`` (over the plants and the three alpha0s),

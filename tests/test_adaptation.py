@@ -107,7 +107,7 @@ def test_adaptation_table(ac_tiny_policy):
     assert [(r["policy"], r["env_id"]) for r in rows] == [
         ("frozen", "F8StallFault-v0"),
         ("online", "F8StallFault-v0"),
-    ] * 2 + [("frozen", "F8StallRobust-v0"), ("online", "F8StallRobust-v0")]
+    ] * 3 + [("frozen", "F8StallRobust-v0"), ("online", "F8StallRobust-v0")]
     for r in rows:
         assert r["plants"] == 2 and 0.0 <= r["recovered_fraction"] <= 1.0 and r["median_J"] > 0
     assert adaptation_csv(rows).splitlines()[0] == ",".join(COLUMNS)

@@ -30,10 +30,16 @@ ALPHA0_DEG = (25.0, 30.0, 33.0)
 COLUMNS = ("policy", "env_id", "fault", "plants", "recovered_fraction", "median_J")
 
 #: The cases: an id, what its fault does, and the env keywords that make it. The
-#: stuck elevator (jammed where it stood, from a time drawn in [0, 3] s) leaves no
-#: authority to adapt to: it shows what adaptation cannot do.
+#: severe loss (5-15 % of the tail's power left) is where the frozen policy starts to
+#: fail; the stuck elevator (jammed where it stood, from a time drawn in [0, 3] s)
+#: leaves no authority to adapt to: it shows what adaptation cannot do.
 CASES: tuple[tuple[str, str, Mapping[str, Any]], ...] = (
     ("F8StallFault-v0", "effectiveness 25-75 % from [0, 3] s", {}),
+    (
+        "F8StallFault-v0",
+        "effectiveness 5-15 % from [0, 3] s",
+        {"fault": {"kind": "effectiveness", "time_s": [0.0, 3.0], "effectiveness": [0.05, 0.15]}},
+    ),
     (
         "F8StallFault-v0",
         "stuck from [0, 3] s",
