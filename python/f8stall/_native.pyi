@@ -9,6 +9,7 @@ import numpy.typing as npt
 from f8stall.typing import EnvelopeResult, EpisodeMetrics, ProtocolResult
 
 __all__ = [
+    "AdaptingController",
     "EnvCore",
     "MAX_ENVS",
     "METRIC_NAMES",
@@ -19,6 +20,7 @@ __all__ = [
     "VectorCore",
     "builtin_spec_ids",
     "envelope",
+    "load_adapting_policy",
     "load_policy",
     "recovery_region",
     "robust_envelope",
@@ -35,6 +37,9 @@ class SpecError(ValueError):
 
 def builtin_spec_ids() -> list[str]: ...
 def load_policy(path: str, allow_incomplete: bool = False) -> tuple[NativeController, Spec]: ...
+def load_adapting_policy(
+    path: str, allow_incomplete: bool = False, adaptation: str | None = None
+) -> tuple[AdaptingController, Spec]: ...
 
 @final
 class Spec:
@@ -168,6 +173,23 @@ class NativeController:
     def name(self) -> str: ...
     def command(self, state: list[float]) -> float: ...
     def actions(self, obs: np.ndarray, elevator_limit_rad: float) -> npt.NDArray[np.float32]: ...
+
+@final
+class AdaptingController:
+    @staticmethod
+    def from_policy_json(text: str, adaptation: str | None = None) -> AdaptingController: ...
+    def __reduce__(self) -> tuple[Any, tuple[str, ...]]: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def adaptation(self) -> str: ...
+    def reset(self) -> None: ...
+    def actions(
+        self,
+        obs: np.ndarray,
+        elevator_limit_rad: float,
+        episode_start: list[bool] | None = None,
+    ) -> npt.NDArray[np.float32]: ...
 
 def run_protocol(
     spec: Spec, policy: Any, states: list[list[float]], seeds: list[int] | None = None
