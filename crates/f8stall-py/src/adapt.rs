@@ -7,8 +7,8 @@ use std::sync::{Arc, Mutex};
 
 use ac_train::{AdaptConfig, AdaptingPolicy};
 use f8_plant::{PlantState, StatefulController};
-use numpy::{PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyFileNotFoundError, PyTypeError, PyValueError};
+use numpy::{PyArray2, PyArrayDyn, PyArrayMethods};
+use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
@@ -130,26 +130,7 @@ impl AdaptingController {
         elevator_limit_rad: f64,
         episode_start: Option<Vec<bool>>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let shape: Vec<usize> = if let Ok(a) = obs.cast::<PyArrayDyn<f32>>() {
-            a.shape().to_vec()
-        } else if let Ok(a) = obs.cast::<PyArrayDyn<f64>>() {
-            a.shape().to_vec()
-        } else {
-            return Err(PyTypeError::new_err(
-                "observations must be a float32 or float64 numpy array",
-            ));
-        };
-        if shape.len() != 2 || !(shape[1] == 3 || shape[1] == 4) {
-            return Err(PyValueError::new_err(format!(
-                "observations have shape {shape:?}: expected (n, 3) or (n, 4)"
-            )));
-        }
-        let n = shape[0];
-        if !(elevator_limit_rad.is_finite() && elevator_limit_rad > 0.0) {
-            return Err(PyValueError::new_err(format!(
-                "elevator_limit_rad = {elevator_limit_rad}: must be a positive finite number"
-            )));
-        }
+        let n = crate::controller::checked_batch(obs, elevator_limit_rad)?;
         if let Some(s) = &episode_start {
             if s.len() != n {
                 return Err(PyValueError::new_err(format!(

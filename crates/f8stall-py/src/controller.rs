@@ -165,32 +165,14 @@ impl NativeController {
         obs: &Bound<'py, PyAny>,
         elevator_limit_rad: f64,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let shape: Vec<usize> = if let Ok(a) = obs.cast::<PyArrayDyn<f32>>() {
-            a.shape().to_vec()
-        } else if let Ok(a) = obs.cast::<PyArrayDyn<f64>>() {
-            a.shape().to_vec()
-        } else {
-            return Err(PyTypeError::new_err(
-                "observations must be a float32 or float64 numpy array",
-            ));
-        };
-        if shape.len() != 2 || !(shape[1] == 3 || shape[1] == 4) {
-            return Err(PyValueError::new_err(format!(
-                "observations have shape {shape:?}: expected (n, 3) or (n, 4)"
-            )));
-        }
-        if !(elevator_limit_rad.is_finite() && elevator_limit_rad > 0.0) {
-            return Err(PyValueError::new_err(format!(
-                "elevator_limit_rad = {elevator_limit_rad}: must be a positive finite number"
-            )));
-        }
-        let mut out = vec![0f32; shape[0]];
+        let n = checked_batch(obs, elevator_limit_rad)?;
+        let mut out = vec![0f32; n];
         if let Ok(a) = obs.cast::<PyArrayDyn<f32>>() {
             fill_actions(self.controller(), a, elevator_limit_rad, &mut out)?;
         } else if let Ok(a) = obs.cast::<PyArrayDyn<f64>>() {
             fill_actions(self.controller(), a, elevator_limit_rad, &mut out)?;
         }
-        let arr = numpy::ndarray::Array2::from_shape_vec((shape[0], 1), out)
+        let arr = numpy::ndarray::Array2::from_shape_vec((n, 1), out)
             .expect("one action per observation");
         Ok(PyArray2::from_owned_array(py, arr))
     }
@@ -198,4 +180,29 @@ impl NativeController {
     fn __repr__(&self) -> String {
         format!("NativeController({:?})", self.inner.name())
     }
+}
+
+/// The number of observations of a batch `(n, 3)` or `(n, 4)`, float32 or float64, for
+/// a positive finite elevator limit; else the error that names what is wrong.
+pub(crate) fn checked_batch(obs: &Bound<'_, PyAny>, elevator_limit_rad: f64) -> PyResult<usize> {
+    let shape: Vec<usize> = if let Ok(a) = obs.cast::<PyArrayDyn<f32>>() {
+        a.shape().to_vec()
+    } else if let Ok(a) = obs.cast::<PyArrayDyn<f64>>() {
+        a.shape().to_vec()
+    } else {
+        return Err(PyTypeError::new_err(
+            "observations must be a float32 or float64 numpy array",
+        ));
+    };
+    if shape.len() != 2 || !(shape[1] == 3 || shape[1] == 4) {
+        return Err(PyValueError::new_err(format!(
+            "observations have shape {shape:?}: expected (n, 3) or (n, 4)"
+        )));
+    }
+    if !(elevator_limit_rad.is_finite() && elevator_limit_rad > 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "elevator_limit_rad = {elevator_limit_rad}: must be a positive finite number"
+        )));
+    }
+    Ok(shape[0])
 }

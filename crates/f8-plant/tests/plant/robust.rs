@@ -147,6 +147,34 @@ fn tables_at_zero_fly_bit_for_bit_the_nominal_plant() {
     }
 }
 
+/// `robust_spec` over 0.3 s on the given model, actuator and action repeat.
+fn short_robust_spec(model: Model, lag: bool, repeat: u32) -> EnvSpec {
+    let mut spec = robust_spec();
+    let base = spec_with(model, lag, 0.01, repeat, 0.3);
+    spec.model = base.model;
+    spec.actuator = base.actuator;
+    spec.action_repeat = repeat;
+    spec.horizon_s = 0.3;
+    spec
+}
+
+/// `vector_matches_seeded_singles` over 4 sub-envs, 40 initial states each.
+fn vector_matches_singles_from_starts(
+    spec: &EnvSpec,
+    autoreset: Autoreset,
+    seeds: &[Vec<u64>],
+    actions: &[Vec<f64>],
+) {
+    let starts: Vec<Vec<PlantState>> = (0..4)
+        .map(|i| {
+            (0..40)
+                .map(|k| state(10.0 + ((i * 7 + k * 3) % 30) as f64, 1.0, -2.0))
+                .collect()
+        })
+        .collect();
+    vector_matches_seeded_singles(spec, 4, Some(20), autoreset, &starts, seeds, actions);
+}
+
 fn robust_spec() -> EnvSpec {
     let spec = EnvSpec {
         uncertainty: Some(Uncertainty {
@@ -388,12 +416,7 @@ proptest! {
             Just(Autoreset::Disabled)
         ],
     ) {
-        let mut spec = robust_spec();
-        let base = spec_with(model, lag, 0.01, repeat, 0.3);
-        spec.model = base.model;
-        spec.actuator = base.actuator;
-        spec.action_repeat = repeat;
-        spec.horizon_s = 0.3;
+        let mut spec = short_robust_spec(model, lag, repeat);
         spec.sensor.as_mut().unwrap().delay_intervals = delay;
         spec.fault = Some(Fault {
             kind: if stuck { FaultKind::Stuck } else { FaultKind::Effectiveness },
@@ -402,15 +425,8 @@ proptest! {
             rate_limit_deg_s: None,
         });
         spec.turbulence.as_mut().unwrap().gust_start_s = 0.1;
-        let starts: Vec<Vec<PlantState>> = (0..4)
-            .map(|i| (0..40).map(|k| state(10.0 + ((i * 7 + k * 3) % 30) as f64, 1.0, -2.0)).collect())
-            .collect();
-        vector_matches_seeded_singles(&spec, 4, Some(20), autoreset, &starts, &seeds, &actions);
+        vector_matches_singles_from_starts(&spec, autoreset, &seeds, &actions);
     }
-}
-
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(24))]
 
     /// The same with the tables the built-in ids use (Dryden turbulence, an
     /// effectiveness or rate-limit fault, sensors without delay), each on or off: the
@@ -431,12 +447,7 @@ proptest! {
             Just(Autoreset::Disabled)
         ],
     ) {
-        let mut spec = robust_spec();
-        let base = spec_with(model, lag, 0.01, repeat, 0.3);
-        spec.model = base.model;
-        spec.actuator = base.actuator;
-        spec.action_repeat = repeat;
-        spec.horizon_s = 0.3;
+        let mut spec = short_robust_spec(model, lag, repeat);
         spec.turbulence = turbulence.then_some(Turbulence {
             gust_amplitude_m_s: 0.0,
             ..spec.turbulence.unwrap()
@@ -465,9 +476,6 @@ proptest! {
             }),
         };
         spec.validate().unwrap();
-        let starts: Vec<Vec<PlantState>> = (0..4)
-            .map(|i| (0..40).map(|k| state(10.0 + ((i * 7 + k * 3) % 30) as f64, 1.0, -2.0)).collect())
-            .collect();
-        vector_matches_seeded_singles(&spec, 4, Some(20), autoreset, &starts, &seeds, &actions);
+        vector_matches_singles_from_starts(&spec, autoreset, &seeds, &actions);
     }
 }
