@@ -44,6 +44,8 @@ def test_load_policy_adapt_gives_the_online_policy(ac_tiny_policy):
         f8stall.load_policy(ac_tiny_policy, adapt=True, adaptation={"learning_rate": 1.0})
     with pytest.raises(ValueError, match=r"forgetting = 2"):
         f8stall.load_policy(ac_tiny_policy, adapt=True, adaptation={"forgetting": 2.0})
+    with pytest.raises(ValueError, match=r"actor_rate = nan: must be a finite number"):
+        f8stall.load_policy(ac_tiny_policy, adapt=True, adaptation={"actor_rate": float("nan")})
     with pytest.raises(ValueError, match="adapt=True"):
         f8stall.load_policy(ac_tiny_policy, adaptation=ADAPTATION)
 

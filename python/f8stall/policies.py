@@ -142,6 +142,11 @@ class OnlineAdaptiveCriticPolicy:
     ):
         if adaptation is not None and not isinstance(adaptation, Mapping):
             raise TypeError(f"adaptation={adaptation!r}: expected a dict of parameters")
+        if adaptation is not None:
+            for key, value in adaptation.items():
+                # JSON has no NaN or infinity: name the value here, not the parse error.
+                if isinstance(value, float) and not math.isfinite(value):
+                    raise ValueError(f"adaptation.{key} = {value}: must be a finite number")
         text = None if adaptation is None else json.dumps(dict(adaptation))
         controller, spec = _load_adapting_policy(os.fspath(path), allow_incomplete, text)
         self.native_controller: AdaptingController = controller
