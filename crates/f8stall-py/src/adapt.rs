@@ -6,12 +6,13 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use ac_train::{AdaptConfig, AdaptingPolicy};
-use f8_plant::{PlantState, StatefulController};
-use numpy::{PyArray2, PyArrayDyn, PyArrayMethods};
+use f8_plant::StatefulController;
+use numpy::{PyArray2, PyArrayDyn};
 use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
+use crate::controller::{checked_batch, fill_actions};
 use crate::spec::Spec;
 
 #[pyclass(module = "f8stall._native", frozen)]
@@ -49,32 +50,6 @@ fn config_from(adaptation: Option<&str>) -> PyResult<AdaptConfig> {
             AdaptConfig::from_json(text).map_err(|e| PyValueError::new_err(e.to_string()))
         }
     }
-}
-
-fn fill<T: numpy::Element + Copy + Into<f64>>(
-    rows: &mut [AdaptingPolicy],
-    obs: &Bound<'_, PyArrayDyn<T>>,
-    limit_rad: f64,
-    out: &mut [f32],
-) -> PyResult<()> {
-    let view = obs.readonly();
-    let a = view.as_array();
-    let mut row = [0f64; 4];
-    for (i, (obs_row, c)) in a.outer_iter().zip(rows.iter_mut()).enumerate() {
-        let width = obs_row.len();
-        for (r, v) in row.iter_mut().zip(obs_row.iter()) {
-            *r = (*v).into();
-        }
-        if let Some(bad) = row[..width].iter().find(|v| !v.is_finite()) {
-            return Err(PyValueError::new_err(format!(
-                "observation {i} holds {bad}: the controller needs finite states"
-            )));
-        }
-        let e = if width > 3 { row[3] } else { 0.0 };
-        let u = c.command(&PlantState::new(row[0], row[1], row[2], e));
-        out[i] = (u / limit_rad).clamp(-1.0, 1.0) as f32;
-    }
-    Ok(())
 }
 
 #[pymethods]
@@ -130,7 +105,7 @@ impl AdaptingController {
         elevator_limit_rad: f64,
         episode_start: Option<Vec<bool>>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let n = crate::controller::checked_batch(obs, elevator_limit_rad)?;
+        let n = checked_batch(obs, elevator_limit_rad)?;
         if let Some(s) = &episode_start {
             if s.len() != n {
                 return Err(PyValueError::new_err(format!(
@@ -153,9 +128,13 @@ impl AdaptingController {
         }
         let mut out = vec![0f32; n];
         if let Ok(a) = obs.cast::<PyArrayDyn<f32>>() {
-            fill(&mut rows, a, elevator_limit_rad, &mut out)?;
+            fill_actions(a, elevator_limit_rad, &mut out, "the controller", |i, x| {
+                rows[i].command(x)
+            })?;
         } else if let Ok(a) = obs.cast::<PyArrayDyn<f64>>() {
-            fill(&mut rows, a, elevator_limit_rad, &mut out)?;
+            fill_actions(a, elevator_limit_rad, &mut out, "the controller", |i, x| {
+                rows[i].command(x)
+            })?;
         }
         let arr = numpy::ndarray::Array2::from_shape_vec((n, 1), out)
             .expect("one action per observation");

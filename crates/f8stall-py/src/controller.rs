@@ -56,13 +56,14 @@ fn state_from(values: &[f64]) -> PlantState {
     PlantState::new(values[0], values[1], values[2], e)
 }
 
-/// Row by row: the law's command over the limit, clipped to [-1, 1]; a row with a
-/// non-number is an error naming it (a law would turn it into a NaN action).
-fn fill_actions<T: numpy::Element + Copy + Into<f64>>(
-    c: &dyn Controller,
+/// Row by row: `command(row, state)` over the limit, clipped to [-1, 1]; a row with a
+/// non-number is an error naming it (`who` would turn it into a NaN action).
+pub(crate) fn fill_actions<T: numpy::Element + Copy + Into<f64>>(
     obs: &Bound<'_, PyArrayDyn<T>>,
     limit_rad: f64,
     out: &mut [f32],
+    who: &str,
+    mut command: impl FnMut(usize, &PlantState) -> f64,
 ) -> PyResult<()> {
     let view = obs.readonly();
     let a = view.as_array();
@@ -74,10 +75,10 @@ fn fill_actions<T: numpy::Element + Copy + Into<f64>>(
         }
         if let Some(bad) = row[..width].iter().find(|v| !v.is_finite()) {
             return Err(PyValueError::new_err(format!(
-                "observation {i} holds {bad}: the law needs finite states"
+                "observation {i} holds {bad}: {who} needs finite states"
             )));
         }
-        let u = c.command(&state_from(&row[..width]));
+        let u = command(i, &state_from(&row[..width]));
         out[i] = (u / limit_rad).clamp(-1.0, 1.0) as f32;
     }
     Ok(())
@@ -166,11 +167,16 @@ impl NativeController {
         elevator_limit_rad: f64,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let n = checked_batch(obs, elevator_limit_rad)?;
+        let c = self.controller();
         let mut out = vec![0f32; n];
         if let Ok(a) = obs.cast::<PyArrayDyn<f32>>() {
-            fill_actions(self.controller(), a, elevator_limit_rad, &mut out)?;
+            fill_actions(a, elevator_limit_rad, &mut out, "the law", |_, x| {
+                c.command(x)
+            })?;
         } else if let Ok(a) = obs.cast::<PyArrayDyn<f64>>() {
-            fill_actions(self.controller(), a, elevator_limit_rad, &mut out)?;
+            fill_actions(a, elevator_limit_rad, &mut out, "the law", |_, x| {
+                c.command(x)
+            })?;
         }
         let arr = numpy::ndarray::Array2::from_shape_vec((n, 1), out)
             .expect("one action per observation");

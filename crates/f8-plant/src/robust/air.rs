@@ -28,7 +28,9 @@ pub(crate) struct AirLanes {
     gust_x0: Vec<f64>,
     gust_x1: Vec<f64>,
     /// Control intervals flown this episode, as the counter of the next gust pair
-    /// (minus one) and as a double for the time.
+    /// (minus one) and as a double for the time: kept both ways because AVX2 has no
+    /// conversion between 64-bit integers and doubles, which would break the loop's
+    /// vectorisation.
     intervals: Vec<u64>,
     intervals_f64: Vec<f64>,
     /// From when the fault acts (infinite without one), and the effectiveness and
@@ -89,16 +91,10 @@ impl AirLanes {
         self.intervals_f64[j] = 0.0;
         let fault = world.draw.fault;
         self.fault_time_s[j] = fault.map_or(f64::INFINITY, |f| f.time_s);
-        self.effectiveness_after[j] = match fault {
-            Some(f) if f.kind == FaultKind::Effectiveness => f.value.unwrap_or(1.0),
-            _ => 1.0,
-        };
-        self.rate_limit_after_rad_s[j] = match fault {
-            Some(f) if f.kind == FaultKind::RateLimit => {
-                f.value.map_or(base_rate_rad_s, f64::to_radians)
-            }
-            _ => base_rate_rad_s,
-        };
+        self.effectiveness_after[j] = fault.map_or(1.0, |f| f.effectiveness_after());
+        self.rate_limit_after_rad_s[j] = fault.map_or(base_rate_rad_s, |f| {
+            f.rate_limit_after_rad_s(base_rate_rad_s)
+        });
         if let Some((key, measurements, m)) = world.sensor() {
             self.sensor_key[j] = key;
             self.measurements[j] = measurements;

@@ -131,6 +131,26 @@ pub struct DrawnFault {
     pub value: Option<f64>,
 }
 
+impl DrawnFault {
+    /// The elevator effectiveness once the fault acts.
+    #[inline]
+    pub(crate) fn effectiveness_after(&self) -> f64 {
+        match self.kind {
+            FaultKind::Effectiveness => self.value.unwrap_or(1.0),
+            _ => 1.0,
+        }
+    }
+
+    /// The lag's rate limit once the fault acts, from `rate_limit_rad_s` before it.
+    #[inline]
+    pub(crate) fn rate_limit_after_rad_s(&self, rate_limit_rad_s: f64) -> f64 {
+        match self.kind {
+            FaultKind::RateLimit => self.value.map_or(rate_limit_rad_s, f64::to_radians),
+            _ => rate_limit_rad_s,
+        }
+    }
+}
+
 /// What an episode's seed decided about its plant.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PlantDraw {
@@ -293,13 +313,11 @@ impl World {
             command_rad,
         };
         if let Some(f) = self.draw.fault.filter(|f| t_s >= f.time_s) {
-            match f.kind {
-                FaultKind::Effectiveness => air.effectiveness = f.value.unwrap_or(1.0),
+            air.effectiveness = f.effectiveness_after();
+            air.rate_limit_rad_s = f.rate_limit_after_rad_s(air.rate_limit_rad_s);
+            if f.kind == FaultKind::Stuck {
                 // The ideal tail's component is the deflection it last took.
-                FaultKind::Stuck => air.command_rad = *self.stuck_rad.get_or_insert(elevator_rad),
-                FaultKind::RateLimit => {
-                    air.rate_limit_rad_s = f.value.map_or(air.rate_limit_rad_s, f64::to_radians)
-                }
+                air.command_rad = *self.stuck_rad.get_or_insert(elevator_rad);
             }
         }
         air.gust_rad = self.gust_m_s(rules, t_s) / AIRSPEED_M_S;
