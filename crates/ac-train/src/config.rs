@@ -133,6 +133,30 @@ pub struct DhpConfig {
     /// With a rate-limited lag: action-target sensitivities of the lag without its rate
     /// limit (the exact ones vanish while the rate limit binds).
     pub lag_straight_through: bool,
+    /// Which cycle's networks the finished run returns. Written only when not the
+    /// default, so that files trained without it keep their bytes.
+    #[serde(skip_serializing_if = "Keep::is_last")]
+    pub keep: Keep,
+}
+
+/// The networks a finished training returns.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Keep {
+    /// The last cycle's (the paper's).
+    #[default]
+    Last,
+    /// Those of the cycle with the highest progress envelope (the coarse scan on the
+    /// nominal plant after each cycle), the later cycle on a tie: checkpoint selection
+    /// on the trainer's own model-based check, as the training does not settle at the
+    /// edge of the envelope.
+    Best,
+}
+
+impl Keep {
+    pub fn is_last(&self) -> bool {
+        *self == Keep::Last
+    }
 }
 
 impl Default for DhpConfig {
@@ -147,6 +171,7 @@ impl Default for DhpConfig {
             target_overshoot: 1.5,
             lag_command_weight: 1.0,
             lag_straight_through: true,
+            keep: Keep::Last,
         }
     }
 }
@@ -406,6 +431,13 @@ impl TrainConfig {
                 "must be >= 0 (0 turns the scan off)",
             ));
         }
+        if d.keep == Keep::Best && e == 0.0 {
+            return Err(ConfigError::invalid(
+                "dhp.keep",
+                "best",
+                "needs the progress scan (progress.envelope_step_deg > 0) to rank the cycles",
+            ));
+        }
         Ok(())
     }
 }
@@ -489,6 +521,12 @@ mod tests {
             (
                 "[critic_fit]\nadam_batch_size = 0\n",
                 "critic_fit.adam_batch_size = 0",
+            ),
+            ("[dhp]\nkeep = \"first\"\n", "unknown variant `first`"),
+            ("[dhp]\nkeep = 1\n", "line 2, column 8: wanted string"),
+            (
+                "[dhp]\nkeep = \"best\"\n[progress]\nenvelope_step_deg = 0.0\n",
+                "dhp.keep = \"best\": needs the progress scan",
             ),
         ] {
             let e = err(text).to_string();

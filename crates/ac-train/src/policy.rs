@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use f8_plant::{Controller, EnvSpec, PlantState};
 
-use crate::config::{ConfigError, TrainConfig};
+use crate::config::{ConfigError, Keep, TrainConfig};
 use crate::dhp::{ActionLaw, Costate};
 use crate::laws::{ActionNet, CriticNet};
 use crate::net::{Network, NetworkError};
@@ -190,6 +190,9 @@ pub enum FormatError {
     CyclesDone { cycles_done: usize, history: usize },
     #[error("training.history[{index}].cycle = {found}: expected {}", index + 1)]
     HistoryCycle { index: usize, found: usize },
+    /// `training.best` inconsistent with the config or the history.
+    #[error("training.best: {problem}")]
+    Best { problem: String },
 }
 
 /// The residuals of one training cycle (and where the policy stood after it).
@@ -229,6 +232,29 @@ pub struct TrainingState {
     pub complete: bool,
     pub pretrain: PretrainRecord,
     pub history: Vec<CycleRecord>,
+    /// With `dhp.keep = "best"`: the best cycle so far. Absent otherwise, so that such
+    /// files keep their bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub best: Option<BestCycle>,
+}
+
+/// The cycle with the highest progress envelope so far (`dhp.keep = "best"`). A
+/// checkpoint carries its networks, to be returned when the run ends; the finished
+/// file's own networks are that cycle's, and the record names it without them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BestCycle {
+    pub cycle: usize,
+    pub envelope_deg: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub networks: Option<KeptNetworks>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KeptNetworks {
+    pub action: Network,
+    pub critic: Network,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -260,27 +286,7 @@ impl PolicyFile {
         }
         self.spec.validate().map_err(FormatError::Spec)?;
         self.config.validate().map_err(FormatError::Config)?;
-        for (which, net) in [("action", &self.action), ("critic", &self.critic)] {
-            net.validate()
-                .map_err(|source| FormatError::Network { which, source })?;
-        }
-        let n = self.spec.plant().state_dim();
-        let [a1, a2] = self.config.network.action_hidden;
-        let [c1, c2] = self.config.network.critic_hidden;
-        for (which, got, want) in [
-            ("action", self.action.sizes, [n, a1, a2, 1]),
-            ("critic", self.critic.sizes, [n, c1, c2, n]),
-        ] {
-            if got != want {
-                return Err(FormatError::NetworkSizes {
-                    which,
-                    got,
-                    want,
-                    spec: quoted(&self.spec.id),
-                    state_dim: n,
-                });
-            }
-        }
+        self.validate_networks(&self.action, &self.critic)?;
         let t = &self.training;
         if t.history.len() != t.cycles_done {
             return Err(FormatError::CyclesDone {
@@ -294,7 +300,83 @@ impl PolicyFile {
                 found: r.cycle,
             });
         }
+        self.validate_best()
+    }
+
+    /// Networks that are sound and of the sizes the spec and the config need.
+    fn validate_networks(&self, action: &Network, critic: &Network) -> Result<(), FormatError> {
+        for (which, net) in [("action", action), ("critic", critic)] {
+            net.validate()
+                .map_err(|source| FormatError::Network { which, source })?;
+        }
+        let n = self.spec.plant().state_dim();
+        let [a1, a2] = self.config.network.action_hidden;
+        let [c1, c2] = self.config.network.critic_hidden;
+        for (which, got, want) in [
+            ("action", action.sizes, [n, a1, a2, 1]),
+            ("critic", critic.sizes, [n, c1, c2, n]),
+        ] {
+            if got != want {
+                return Err(FormatError::NetworkSizes {
+                    which,
+                    got,
+                    want,
+                    spec: quoted(&self.spec.id),
+                    state_dim: n,
+                });
+            }
+        }
         Ok(())
+    }
+
+    /// `training.best` is there exactly when `dhp.keep = "best"` and a cycle is done,
+    /// names a cycle of the history with its envelope, and carries networks (of the
+    /// config's sizes) exactly while the training is not complete.
+    fn validate_best(&self) -> Result<(), FormatError> {
+        let t = &self.training;
+        let bad = |problem: String| Err(FormatError::Best { problem });
+        let wanted = self.config.dhp.keep == Keep::Best && t.cycles_done > 0;
+        let Some(best) = &t.best else {
+            return if wanted {
+                bad(format!(
+                    "missing: dhp.keep = \"best\" and {} cycles done",
+                    t.cycles_done
+                ))
+            } else {
+                Ok(())
+            };
+        };
+        if !wanted {
+            return bad(format!(
+                "present (cycle {}) but dhp.keep = {:?} with {} cycles done",
+                best.cycle, self.config.dhp.keep, t.cycles_done
+            ));
+        }
+        let Some(record) = best.cycle.checked_sub(1).and_then(|i| t.history.get(i)) else {
+            return bad(format!(
+                "cycle = {}: not among the {} cycles done",
+                best.cycle, t.cycles_done
+            ));
+        };
+        if record.envelope_deg != Some(best.envelope_deg) {
+            return bad(format!(
+                "envelope_deg = {}: cycle {}'s is {:?}",
+                best.envelope_deg, best.cycle, record.envelope_deg
+            ));
+        }
+        match (&best.networks, t.complete) {
+            (Some(_), true) => {
+                bad("networks in a complete file (its own are the kept ones)".into())
+            }
+            (None, false) => bad("no networks in an unfinished file".into()),
+            (Some(kept), false) => {
+                self.validate_networks(&kept.action, &kept.critic)
+                    .map_err(|e| FormatError::Best {
+                        problem: format!("networks: {e}"),
+                    })
+            }
+            (None, true) => Ok(()),
+        }
     }
 
     pub fn from_json(text: &str) -> Result<PolicyFile, FormatError> {

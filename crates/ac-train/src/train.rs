@@ -19,7 +19,7 @@ use f8_plant::envelope::{envelope, EnvelopeOptions};
 use f8_plant::lqr::dlqr;
 use f8_plant::{EnvSpec, PlantState};
 
-use crate::config::{ConfigError, TrainConfig};
+use crate::config::{ConfigError, Keep, TrainConfig};
 use crate::dhp::{
     action_target, costate_targets, policy, rollout, ActionLaw, ActionSearch, Costate, Dynamics,
     LinearAction, LinearCostate, PlantDynamics, Rollout, Utility,
@@ -29,8 +29,8 @@ use crate::fit::{fit, Dataset};
 use crate::laws::{ActionNet, CriticNet};
 use crate::net::{Network, Origin};
 use crate::policy::{
-    CycleRecord, FormatError, Policy, PolicyFile, PretrainRecord, TrainingState, SCHEMA,
-    SCHEMA_VERSION,
+    BestCycle, CycleRecord, FormatError, KeptNetworks, Policy, PolicyFile, PretrainRecord,
+    TrainingState, SCHEMA, SCHEMA_VERSION,
 };
 
 /// A spec or configuration a training cannot start from.
@@ -251,6 +251,7 @@ impl Trainer {
                     envelope_deg: 0.0,
                 },
                 history: vec![],
+                best: None,
             },
         };
         let lqr_action = LinearAction(k);
@@ -495,10 +496,49 @@ impl Trainer {
         };
         self.training.history.push(record);
         self.training.cycles_done = cycle;
+        if dhp.keep == Keep::Best {
+            self.remember_if_best(&record);
+        }
         let converged = record.action_residual_deg < dhp.action_tolerance_deg
             && record.critic_residual < dhp.critic_tolerance;
         self.training.complete = converged || cycle >= dhp.cycles;
+        if self.training.complete {
+            self.return_best();
+        }
         record
+    }
+
+    /// `dhp.keep = "best"`: the networks of a cycle whose progress envelope is at least
+    /// the best so far (a tie goes to the later cycle, trained longer) are kept; the
+    /// training itself goes on from the current ones.
+    fn remember_if_best(&mut self, record: &CycleRecord) {
+        let envelope_deg = record
+            .envelope_deg
+            .expect("dhp.keep = \"best\" is validated to have the progress scan");
+        if self
+            .training
+            .best
+            .as_ref()
+            .is_some_and(|b| envelope_deg < b.envelope_deg)
+        {
+            return;
+        }
+        self.training.best = Some(BestCycle {
+            cycle: record.cycle,
+            envelope_deg,
+            networks: Some(KeptNetworks {
+                action: self.action.clone(),
+                critic: self.critic.clone(),
+            }),
+        });
+    }
+
+    /// At the end of a run, the kept networks become the policy's.
+    fn return_best(&mut self) {
+        if let Some(kept) = self.training.best.as_mut().and_then(|b| b.networks.take()) {
+            self.action = kept.action;
+            self.critic = kept.critic;
+        }
     }
 
     /// The envelope of the current policy on the progress grid, on the nominal plant.

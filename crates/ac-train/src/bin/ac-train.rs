@@ -324,6 +324,12 @@ fn train(
         last.map_or(0.0, |r| r.action_residual_deg),
         last.map_or(0.0, |r| r.critic_residual)
     ))?;
+    if let Some(best) = &trainer.training.best {
+        say(format_args!(
+            "kept cycle {}'s networks (dhp.keep = \"best\": progress envelope {:.2} deg)\n",
+            best.cycle, best.envelope_deg
+        ))?;
+    }
     Ok(())
 }
 
