@@ -157,6 +157,14 @@ impl Keep {
     pub fn is_last(&self) -> bool {
         *self == Keep::Last
     }
+
+    /// The config's spelling.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Keep::Last => "last",
+            Keep::Best => "best",
+        }
+    }
 }
 
 impl Default for DhpConfig {

@@ -349,7 +349,9 @@ impl PolicyFile {
         if !wanted {
             return bad(format!(
                 "present (cycle {}) but dhp.keep = {:?} with {} cycles done",
-                best.cycle, self.config.dhp.keep, t.cycles_done
+                best.cycle,
+                self.config.dhp.keep.name(),
+                t.cycles_done
             ));
         }
         let Some(record) = best.cycle.checked_sub(1).and_then(|i| t.history.get(i)) else {

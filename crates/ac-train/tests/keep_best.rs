@@ -32,6 +32,8 @@ fn every_cycle(spec: &EnvSpec, seed: u64) -> (Trainer, Vec<PolicyFile>) {
 
 #[test]
 fn the_best_cycle_is_returned_and_the_training_is_unchanged() {
+    // Per case: an earlier cycle than the last kept, a tie at the top.
+    let mut exercised = vec![];
     for (id, seed) in [
         ("F8Stall-v0", 3),
         ("F8StallFull-v0", 5),
@@ -50,6 +52,8 @@ fn the_best_cycle_is_returned_and_the_training_is_unchanged() {
         let top = envelopes.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let cycle = 1 + envelopes.iter().rposition(|&e| e == top).unwrap();
         let best = t.training.best.as_ref().unwrap();
+        let tied = envelopes.iter().filter(|&&e| e == top).count() > 1;
+        exercised.push((cycle < envelopes.len(), tied));
         assert_eq!(
             (best.cycle, best.envelope_deg),
             (cycle, top),
@@ -65,6 +69,10 @@ fn the_best_cycle_is_returned_and_the_training_is_unchanged() {
         let text = t.to_file().to_json();
         assert_eq!(PolicyFile::from_json(&text).unwrap().to_json(), text);
     }
+    assert!(
+        exercised.iter().any(|e| e.0) && exercised.iter().any(|e| e.1),
+        "these seeds should keep an earlier cycle and break a tie: {exercised:?}"
+    );
 }
 
 #[test]
@@ -131,7 +139,10 @@ fn a_record_that_does_not_fit_is_named() {
     refused(&f, "missing: dhp.keep = \"best\" and 2 cycles done");
     let mut f = checkpoint.clone();
     f.config.dhp.keep = Keep::Last;
-    refused(&f, "but dhp.keep = Last");
+    refused(
+        &f,
+        "present (cycle 2) but dhp.keep = \"last\" with 2 cycles done",
+    );
     let mut f = checkpoint.clone();
     f.training.best.as_mut().unwrap().cycle = 3;
     refused(&f, "cycle = 3: not among the 2 cycles done");
