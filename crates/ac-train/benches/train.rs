@@ -13,7 +13,7 @@
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use ac_train::dhp::ActionLaw;
 use ac_train::laws::ActionNet;
@@ -101,6 +101,21 @@ fn command(c: &mut Criterion) {
     let z = [0.1, -0.4, 0.7, -1.2, 0.3, -0.05, 0.9, -0.6];
     group.bench_function("tanh_x8", |b| {
         b.iter(|| black_box(z).map(f64::tanh).iter().sum::<f64>())
+    });
+    // The floor of the same bits in flight: layer 2's units wait for layer 1's and the
+    // next state for the command, so a flown command costs at least two tanh latencies
+    // one after the other (`tanh_x8` and the command above overlap successive
+    // iterations; a protocol cannot). Each call here waits for the one before.
+    group.bench_function("tanh_latency", |b| {
+        b.iter_custom(|iters| {
+            let start = Instant::now();
+            let mut z = 0.37_f64;
+            for _ in 0..iters {
+                z = (z * 0.9 + 0.5).tanh();
+            }
+            black_box(z);
+            start.elapsed()
+        })
     });
     group.finish();
 
