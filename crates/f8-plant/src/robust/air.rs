@@ -20,30 +20,30 @@ use crate::plant::PlantState;
 use crate::spec::FaultKind;
 
 use super::lanes::DrawnLanes;
-use super::{gauss, measured, RobustRules, World};
+use super::{gauss, measured, wide, RobustRules, World};
 
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct AirLanes {
-    gust_key: Vec<u64>,
+    /// The `gauss::state` of the next gust pair (pair `k + 1` after `k` intervals):
+    /// one stride on per interval flown, a 64-bit add where the counter would cost a
+    /// multiply.
+    gust_state: Vec<u64>,
     gust_x0: Vec<f64>,
     gust_x1: Vec<f64>,
-    /// Control intervals flown this episode, as the counter of the next gust pair
-    /// (minus one) and as a double for the time: kept both ways because AVX2 has no
-    /// conversion between 64-bit integers and doubles, which would break the loop's
-    /// vectorisation.
-    intervals: Vec<u64>,
+    /// Control intervals flown this episode, as a double for the time (AVX2 has no
+    /// conversion from 64-bit integers, which would break the loop's vectorisation).
     intervals_f64: Vec<f64>,
     /// From when the fault acts (infinite without one), and the effectiveness and
     /// rate limit after it.
     fault_time_s: Vec<f64>,
     effectiveness_after: Vec<f64>,
     rate_limit_after_rad_s: Vec<f64>,
-    sensor_key: Vec<u64>,
-    measurements: Vec<u64>,
+    /// The `gauss::state` of the next measurement's first pair (`2k` after `k`
+    /// measurements; its second is one stride on).
+    sensor_state: Vec<u64>,
     measured: [Vec<f64>; 3],
-    /// Scratch: the counters, normals and mask of one draw.
-    counters: Vec<u64>,
-    normals: [Vec<f64>; 4],
+    /// Scratch: the normals and mask of one draw.
+    normals: [Vec<f32>; 4],
     mask: Vec<f64>,
     /// Whether the spec has sensors (else the agent sees the state itself).
     sensed: bool,
@@ -62,18 +62,15 @@ impl AirLanes {
 
     pub(crate) fn new(rules: &RobustRules, n: usize) -> AirLanes {
         AirLanes {
-            gust_key: vec![0; n],
+            gust_state: vec![0; n],
             gust_x0: vec![0.0; n],
             gust_x1: vec![0.0; n],
-            intervals: vec![0; n],
             intervals_f64: vec![0.0; n],
             fault_time_s: vec![f64::INFINITY; n],
             effectiveness_after: vec![1.0; n],
             rate_limit_after_rad_s: vec![f64::INFINITY; n],
-            sensor_key: vec![0; n],
-            measurements: vec![0; n],
+            sensor_state: vec![0; n],
             measured: std::array::from_fn(|_| vec![0.0; n]),
-            counters: vec![0; n],
             normals: std::array::from_fn(|_| vec![0.0; n]),
             mask: vec![0.0; n],
             sensed: rules.sensor.is_some(),
@@ -85,9 +82,9 @@ impl AirLanes {
         let base_rate_rad_s = rules.plant.elevator.lag().rate_limit_rad_s;
         if let Some(g) = world.gust() {
             [self.gust_x0[j], self.gust_x1[j]] = g.x;
-            self.gust_key[j] = g.key;
+            // Its first interval draws pair 1 (the stationary start took pair 0).
+            self.gust_state[j] = gauss::state(g.key, 1);
         }
-        self.intervals[j] = 0;
         self.intervals_f64[j] = 0.0;
         let fault = world.draw.fault;
         self.fault_time_s[j] = fault.map_or(f64::INFINITY, |f| f.time_s);
@@ -96,8 +93,7 @@ impl AirLanes {
             f.rate_limit_after_rad_s(base_rate_rad_s)
         });
         if let Some((key, measurements, m)) = world.sensor() {
-            self.sensor_key[j] = key;
-            self.measurements[j] = measurements;
+            self.sensor_state[j] = gauss::state(key, 2 * measurements);
             for (i, v) in m.into_iter().enumerate() {
                 self.measured[i][j] = v;
             }
@@ -123,15 +119,12 @@ impl AirLanes {
 
     #[inline(always)]
     fn prepare_kernel(&mut self, rules: &RobustRules, flying: &[f64], lanes: &mut DrawnLanes) {
-        let n = self.intervals.len();
+        let n = self.intervals_f64.len();
         let flying = &flying[..n];
         if let Some(d) = &rules.dryden {
-            let counters = &mut self.counters[..n];
-            for (c, &k) in counters.iter_mut().zip(&self.intervals[..n]) {
-                *c = k + 1;
-            }
             let [n1, n2, _, _] = &mut self.normals;
-            gauss::fill(&self.gust_key, counters, flying, n1, n2);
+            let states = &mut self.gust_state[..n];
+            gauss::fill_states(states, 0, n1, n2);
             let (n1, n2) = (&n1[..n], &n2[..n]);
             let (x0, x1) = (&mut self.gust_x0[..n], &mut self.gust_x1[..n]);
             let gust_rad = &mut lanes.gust_rad[..n];
@@ -139,10 +132,11 @@ impl AirLanes {
                 let on = flying[j] != 0.0;
                 let x = [x0[j], x1[j]];
                 let w = d.output(x);
-                let next = d.next(x, [n1[j], n2[j]]);
+                let next = d.next(x, wide([n1[j], n2[j]]));
                 gust_rad[j] = w / AIRSPEED_M_S;
                 x0[j] = if on { next[0] } else { x0[j] };
                 x1[j] = if on { next[1] } else { x1[j] };
+                states[j] = states[j].wrapping_add(if on { gauss::STRIDE } else { 0 });
             }
         }
         if rules.fault.is_some() {
@@ -163,11 +157,8 @@ impl AirLanes {
                 rate_limit[j] = if failed { rate[j] } else { base_rate_rad_s };
             }
         }
-        let (intervals, intervals_f64) = (&mut self.intervals[..n], &mut self.intervals_f64[..n]);
-        for j in 0..n {
-            let on = flying[j] != 0.0;
-            intervals[j] += on as u64;
-            intervals_f64[j] += if on { 1.0 } else { 0.0 };
+        for (k, &f) in self.intervals_f64[..n].iter_mut().zip(flying) {
+            *k += if f != 0.0 { 1.0 } else { 0.0 };
         }
     }
 
@@ -183,7 +174,7 @@ impl AirLanes {
         let Some(spec) = rules.sensor.as_ref() else {
             return;
         };
-        let n = self.measurements.len();
+        let n = self.sensor_state.len();
         let stepped_mask = &mut self.mask[..n];
         for (m, &s) in stepped_mask.iter_mut().zip(&stepped[..n]) {
             *m = if s { 1.0 } else { 0.0 };
@@ -191,26 +182,24 @@ impl AirLanes {
         let stepped = &self.mask[..n];
         let [a, b, c, spare] = &mut self.normals;
         // `sensor_noise`: pairs 2k and 2k + 1.
-        let counters = &mut self.counters[..n];
-        for (c, &k) in counters.iter_mut().zip(&self.measurements[..n]) {
-            *c = 2 * k;
-        }
-        gauss::fill(&self.sensor_key, counters, stepped, a, b);
-        for c in counters.iter_mut() {
-            *c += 1;
-        }
-        gauss::fill(&self.sensor_key, counters, stepped, c, spare);
+        let draws = &mut self.sensor_state[..n];
+        gauss::fill_states(draws, 0, a, b);
+        gauss::fill_states(draws, gauss::STRIDE, c, spare);
         let states = [&batch.alpha[..n], &batch.theta[..n], &batch.pitch_rate[..n]];
         for (i, noise) in [&a[..n], &b[..n], &c[..n]].into_iter().enumerate() {
             let (bias, std) = (spec.bias_deg[i], spec.noise_std_deg[i]);
             let (x, m) = (states[i], &mut self.measured[i][..n]);
             for j in 0..n {
-                let v = measured(x[j], bias, std, noise[j]);
+                let v = measured(x[j], bias, std, noise[j] as f64);
                 m[j] = if stepped[j] != 0.0 { v } else { m[j] };
             }
         }
-        for (k, &s) in self.measurements[..n].iter_mut().zip(stepped) {
-            *k += (s != 0.0) as u64;
+        for (k, &s) in draws.iter_mut().zip(stepped) {
+            *k = k.wrapping_add(if s != 0.0 {
+                gauss::STRIDE.wrapping_mul(2)
+            } else {
+                0
+            });
         }
     }
 
@@ -230,7 +219,7 @@ impl AirLanes {
         stepped: &[bool],
         obs: &mut [f32],
     ) {
-        let n = self.measurements.len();
+        let n = self.sensor_state.len();
         let (stepped, obs) = (&stepped[..n], &mut obs[..n * width]);
         // Clipped by column (that vectorises), then stored by row.
         let mut seen = [[0f32; 3]; 64];

@@ -78,15 +78,34 @@ fn pair_from_halves(high: u32, low: u32) -> [f32; 2] {
     [r * x, r * y]
 }
 
+/// The SplitMix64 state whose output is the bits of pair `counter` of the stream
+/// `key`. The next pair's state is this one plus [`STRIDE`] (wrapping): lanes that
+/// draw their pairs in turn keep the state and add to it, which spares a 64-bit
+/// multiply per pair (AVX2 has none; it takes three 32-bit ones and five more
+/// instructions).
+#[inline(always)]
+pub fn state(key: u64, counter: u64) -> u64 {
+    key.wrapping_add(counter.wrapping_add(1).wrapping_mul(GOLDEN))
+}
+
+/// What the state moves by from one pair of a stream to the next.
+pub const STRIDE: u64 = GOLDEN;
+
 #[inline(always)]
 fn bits(key: u64, counter: u64) -> u64 {
-    mix(key.wrapping_add(counter.wrapping_add(1).wrapping_mul(GOLDEN)))
+    mix(state(key, counter))
 }
 
 /// The pair number `counter` of the stream `key`.
 #[inline(always)]
 pub fn pair(key: u64, counter: u64) -> [f32; 2] {
-    let b = bits(key, counter);
+    pair_at(state(key, counter))
+}
+
+/// The pair whose [`state`] is `state`.
+#[inline(always)]
+pub fn pair_at(state: u64) -> [f32; 2] {
+    let b = mix(state);
     pair_from_halves((b >> 32) as u32, b as u32)
 }
 
@@ -120,6 +139,29 @@ pub fn fill(keys: &[u64], counters: &[u64], mask: &[f64], first: &mut [f64], sec
     }
 }
 
+/// `first[i], second[i] = pair_at(states[i] + offset)` (wrapping) for every `i`, as
+/// `fill` in blocks, without a mask: the lanes' scratch, which they select from.
+/// `offset` is a multiple of [`STRIDE`]: the pair that many after each lane's.
+#[inline(always)]
+pub fn fill_states(states: &[u64], offset: u64, first: &mut [f32], second: &mut [f32]) {
+    const BLOCK: usize = 64;
+    let n = states.len();
+    let (first, second) = (&mut first[..n], &mut second[..n]);
+    let (mut high, mut low) = ([0u32; BLOCK], [0u32; BLOCK]);
+    for start in (0..n).step_by(BLOCK) {
+        let m = BLOCK.min(n - start);
+        for (i, &s) in states[start..start + m].iter().enumerate() {
+            let b = mix(s.wrapping_add(offset));
+            high[i] = (b >> 32) as u32;
+            low[i] = b as u32;
+        }
+        let (x, y) = (&mut first[start..start + m], &mut second[start..start + m]);
+        for i in 0..m {
+            [x[i], y[i]] = pair_from_halves(high[i], low[i]);
+        }
+    }
+}
+
 /// `fill`, compiled for AVX2 when the CPU has it.
 pub fn fill_dispatched(
     keys: &[u64],
@@ -134,6 +176,23 @@ pub fn fill_dispatched(
         return unsafe { fill_avx2(keys, counters, mask, first, second) };
     }
     fill(keys, counters, mask, first, second)
+}
+
+/// `fill_states`, compiled for AVX2 when the CPU has it (the lanes call
+/// `fill_states` from their own AVX2-compiled passes).
+pub fn fill_states_dispatched(states: &[u64], offset: u64, first: &mut [f32], second: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::isa::has_avx2() {
+        // SAFETY: the CPU has AVX2, as just checked.
+        return unsafe { fill_states_avx2(states, offset, first, second) };
+    }
+    fill_states(states, offset, first, second)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn fill_states_avx2(states: &[u64], offset: u64, first: &mut [f32], second: &mut [f32]) {
+    fill_states(states, offset, first, second)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -230,6 +289,32 @@ mod tests {
                 assert_eq!(
                     (a[i].to_bits(), b[i].to_bits()),
                     (want.0.to_bits(), want.1.to_bits()),
+                    "{i}"
+                );
+            }
+        }
+    }
+
+    /// The lanes' fill over states, at the state and one stride on, is the scalar
+    /// pair of the counter and of the next one, bit for bit (AVX2 where the CPU has it).
+    #[test]
+    fn the_fill_over_states_is_the_scalar_pair_bit_for_bit() {
+        let n = 1031;
+        let keys: Vec<u64> = (0..n as u64).map(|i| key(i, 3)).collect();
+        let counters: Vec<u64> = (0..n as u64).map(|i| i * 11 % 17 + (i << 40)).collect();
+        let states: Vec<u64> = keys
+            .iter()
+            .zip(&counters)
+            .map(|(&k, &c)| state(k, c))
+            .collect();
+        for (step, offset) in [(0, 0), (1, STRIDE)] {
+            let (mut a, mut b) = (vec![9.0f32; n], vec![9.0f32; n]);
+            fill_states_dispatched(&states, offset, &mut a, &mut b);
+            for i in 0..n {
+                let [x, y] = pair(keys[i], counters[i] + step);
+                assert_eq!(
+                    (a[i].to_bits(), b[i].to_bits()),
+                    (x.to_bits(), y.to_bits()),
                     "{i}"
                 );
             }
