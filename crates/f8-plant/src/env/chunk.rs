@@ -338,18 +338,25 @@ impl Chunk {
         max_decisions: f64,
         out: &mut Out<'_>,
     ) {
-        match (rules.obs_dim, all) {
-            (3, true) => self.finish_step_dim::<3, true>(rules, max_decisions, out),
-            (3, false) => self.finish_step_dim::<3, false>(rules, max_decisions, out),
-            (_, true) => self.finish_step_dim::<4, true>(rules, max_decisions, out),
-            (_, false) => self.finish_step_dim::<4, false>(rules, max_decisions, out),
+        let sensed = self.air.as_ref().is_some_and(|a| a.sensed());
+        match (rules.obs_dim, all, sensed) {
+            (3, true, false) => self.finish_step_dim::<3, true, false>(rules, max_decisions, out),
+            (3, false, false) => self.finish_step_dim::<3, false, false>(rules, max_decisions, out),
+            (_, true, false) => self.finish_step_dim::<4, true, false>(rules, max_decisions, out),
+            (_, false, false) => self.finish_step_dim::<4, false, false>(rules, max_decisions, out),
+            (3, true, true) => self.finish_step_dim::<3, true, true>(rules, max_decisions, out),
+            (3, false, true) => self.finish_step_dim::<3, false, true>(rules, max_decisions, out),
+            (_, true, true) => self.finish_step_dim::<4, true, true>(rules, max_decisions, out),
+            (_, false, true) => self.finish_step_dim::<4, false, true>(rules, max_decisions, out),
         }
     }
 
     /// Branch-free over the sub-envs; `D` the observation's width, so that its
-    /// rows are fixed-size writes; `ALL`: every sub-env flew this step.
+    /// rows are fixed-size writes; `ALL`: every sub-env flew this step; `SENSED`:
+    /// the sub-envs that stepped show the air lanes' new measurement (already
+    /// taken), the others their state, as the single env's `observe` of `observed`.
     #[inline(always)]
-    fn finish_step_dim<const D: usize, const ALL: bool>(
+    fn finish_step_dim<const D: usize, const ALL: bool, const SENSED: bool>(
         &mut self,
         rules: &Rules,
         max_decisions: f64,
@@ -378,6 +385,13 @@ impl Chunk {
             &mut out.altitude_m[..m],
         );
         let obs = &mut out.obs[..m * D];
+        let seen: [&[f64]; 3] = match &self.air {
+            Some(air) if SENSED => {
+                let [a, t, p] = air.measured();
+                [&a[..m], &t[..m], &p[..m]]
+            }
+            _ => [alpha, theta, q],
+        };
         let horizon = rules.horizon_intervals as f64;
         for j in 0..m {
             let stepped = ALL || live[j] != 0.0;
@@ -394,7 +408,24 @@ impl Chunk {
             terminated[j] = dep;
             truncated[j] = trunc;
             stepped_out[j] = stepped;
-            rules.observe(&s, &mut obs[j * D..(j + 1) * D]);
+            let shown = if SENSED {
+                let pick = |measured: f64, true_value: f64| {
+                    if stepped {
+                        measured
+                    } else {
+                        true_value
+                    }
+                };
+                [
+                    pick(seen[0][j], s[0]),
+                    pick(seen[1][j], s[1]),
+                    pick(seen[2][j], s[2]),
+                    s[3],
+                ]
+            } else {
+                s
+            };
+            rules.observe(&shown, &mut obs[j * D..(j + 1) * D]);
             let applied_deg = rules.applied(commands[j], s[3]).to_degrees();
             elevator_deg[j] = if stepped { applied_deg } else { 0.0 };
             altitude_m[j] = if stepped { altitude[j] } else { 0.0 };
@@ -464,15 +495,16 @@ impl Chunk {
         for (j, state) in &held {
             self.batch.set(*j, state);
         }
+        // A new measurement for each sub-env that steps (`live`), as the single env
+        // takes one after each of its steps: by the air lanes before the outputs,
+        // which show it; by each world after them.
+        if let (Some(robust), Some(air)) = (&rules.robust, &mut self.air) {
+            air.measure(robust, &self.live, &self.batch);
+        }
         self.finish_step(rules, idle == 0, max_decisions as f64, &mut out);
         if let Some(robust) = &rules.robust {
             if robust.sensor.is_some() {
-                // A new measurement for each sub-env that stepped, as the single env
-                // takes one after each of its steps.
-                if let Some(air) = &mut self.air {
-                    air.measure(robust, out.stepped, &self.batch);
-                    air.write_observations(&rules.obs_high, d, out.stepped, out.obs);
-                } else {
+                if self.air.is_none() {
                     for j in 0..m {
                         if out.stepped[j] {
                             self.worlds[j].measure(robust);

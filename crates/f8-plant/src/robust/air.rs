@@ -42,9 +42,8 @@ pub(crate) struct AirLanes {
     /// measurements; its second is one stride on).
     sensor_state: Vec<u64>,
     measured: [Vec<f64>; 3],
-    /// Scratch: the normals and mask of one draw.
+    /// Scratch: the normals of one draw.
     normals: [Vec<f32>; 4],
-    mask: Vec<f64>,
     /// Whether the spec has sensors (else the agent sees the state itself).
     sensed: bool,
 }
@@ -72,7 +71,6 @@ impl AirLanes {
             sensor_state: vec![0; n],
             measured: std::array::from_fn(|_| vec![0.0; n]),
             normals: std::array::from_fn(|_| vec![0.0; n]),
-            mask: vec![0.0; n],
             sensed: rules.sensor.is_some(),
         }
     }
@@ -98,6 +96,16 @@ impl AirLanes {
                 self.measured[i][j] = v;
             }
         }
+    }
+
+    /// Whether the spec has sensors: then the chunk's outputs show `measured`.
+    pub(crate) fn sensed(&self) -> bool {
+        self.sensed
+    }
+
+    /// The last measurement of alpha, theta and q of each lane.
+    pub(crate) fn measured(&self) -> &[Vec<f64>; 3] {
+        &self.measured
     }
 
     /// What lane `j` shows of `state` (its true one), as `World::observed`.
@@ -165,21 +173,17 @@ impl AirLanes {
     avx2_dispatched! {
         /// `World::measure` of every lane where `stepped` is not 0: the state of
         /// `batch` (the sensors have no delay here) with its bias and fresh noise.
-        pub fn measure(&mut self, rules: &RobustRules, stepped: &[bool], batch: &Batch)
+        pub fn measure(&mut self, rules: &RobustRules, stepped: &[f64], batch: &Batch)
             = measure_kernel, measure_avx2;
     }
 
     #[inline(always)]
-    fn measure_kernel(&mut self, rules: &RobustRules, stepped: &[bool], batch: &Batch) {
+    fn measure_kernel(&mut self, rules: &RobustRules, stepped: &[f64], batch: &Batch) {
         let Some(spec) = rules.sensor.as_ref() else {
             return;
         };
         let n = self.sensor_state.len();
-        let stepped_mask = &mut self.mask[..n];
-        for (m, &s) in stepped_mask.iter_mut().zip(&stepped[..n]) {
-            *m = if s { 1.0 } else { 0.0 };
-        }
-        let stepped = &self.mask[..n];
+        let stepped = &stepped[..n];
         let [a, b, c, spare] = &mut self.normals;
         // `sensor_noise`: pairs 2k and 2k + 1.
         let draws = &mut self.sensor_state[..n];
@@ -200,44 +204,6 @@ impl AirLanes {
             } else {
                 0
             });
-        }
-    }
-
-    avx2_dispatched! {
-        /// The measured alpha, theta and q of every lane that `stepped` into its row
-        /// of `obs` (`width` wide), as `Rules::observe` writes them (clipped to
-        /// `high`, NaN as 0); the elevator column stays the true one.
-        pub fn write_observations(&self, high: &[f32; 4], width: usize, stepped: &[bool], obs: &mut [f32])
-            = write_observations_kernel, write_observations_avx2;
-    }
-
-    #[inline(always)]
-    fn write_observations_kernel(
-        &self,
-        high: &[f32; 4],
-        width: usize,
-        stepped: &[bool],
-        obs: &mut [f32],
-    ) {
-        let n = self.sensor_state.len();
-        let (stepped, obs) = (&stepped[..n], &mut obs[..n * width]);
-        // Clipped by column (that vectorises), then stored by row.
-        let mut seen = [[0f32; 3]; 64];
-        for start in (0..n).step_by(seen.len()) {
-            let m = seen.len().min(n - start);
-            for (i, column) in self.measured.iter().enumerate() {
-                let (column, h) = (&column[start..start + m], high[i]);
-                for (s, &v) in seen.iter_mut().zip(column) {
-                    let v = v as f32;
-                    s[i] = if v.is_nan() { 0.0 } else { v.max(-h).min(h) };
-                }
-            }
-            let rows = obs[start * width..(start + m) * width].chunks_exact_mut(width);
-            for ((row, s), &on) in rows.zip(&seen).zip(&stepped[start..start + m]) {
-                if on {
-                    row[..3].copy_from_slice(s);
-                }
-            }
         }
     }
 }

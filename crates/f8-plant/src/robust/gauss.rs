@@ -148,6 +148,7 @@ pub fn fill_states(states: &[u64], offset: u64, first: &mut [f32], second: &mut 
     let n = states.len();
     let (first, second) = (&mut first[..n], &mut second[..n]);
     let (mut high, mut low) = ([0u32; BLOCK], [0u32; BLOCK]);
+    let (mut x, mut y) = ([0f32; BLOCK], [0f32; BLOCK]);
     for start in (0..n).step_by(BLOCK) {
         let m = BLOCK.min(n - start);
         for (i, &s) in states[start..start + m].iter().enumerate() {
@@ -155,10 +156,12 @@ pub fn fill_states(states: &[u64], offset: u64, first: &mut [f32], second: &mut 
             high[i] = (b >> 32) as u32;
             low[i] = b as u32;
         }
-        let (x, y) = (&mut first[start..start + m], &mut second[start..start + m]);
-        for i in 0..m {
+        // A whole block, a fixed trip count: no remainder loop for the vectoriser.
+        for i in 0..BLOCK {
             [x[i], y[i]] = pair_from_halves(high[i], low[i]);
         }
+        first[start..start + m].copy_from_slice(&x[..m]);
+        second[start..start + m].copy_from_slice(&y[..m]);
     }
 }
 
@@ -296,7 +299,8 @@ mod tests {
     }
 
     /// The lanes' fill over states, at the state and one stride on, is the scalar
-    /// pair of the counter and of the next one, bit for bit (AVX2 where the CPU has it).
+    /// pair of the counter and of the next one, bit for bit (AVX2 where the CPU has
+    /// it, and portable).
     #[test]
     fn the_fill_over_states_is_the_scalar_pair_bit_for_bit() {
         let n = 1031;
@@ -309,14 +313,14 @@ mod tests {
             .collect();
         for (step, offset) in [(0, 0), (1, STRIDE)] {
             let (mut a, mut b) = (vec![9.0f32; n], vec![9.0f32; n]);
+            let (mut c, mut d) = (vec![9.0f32; n], vec![9.0f32; n]);
             fill_states_dispatched(&states, offset, &mut a, &mut b);
+            fill_states(&states, offset, &mut c, &mut d);
             for i in 0..n {
                 let [x, y] = pair(keys[i], counters[i] + step);
-                assert_eq!(
-                    (a[i].to_bits(), b[i].to_bits()),
-                    (x.to_bits(), y.to_bits()),
-                    "{i}"
-                );
+                let want = (x.to_bits(), y.to_bits());
+                assert_eq!((a[i].to_bits(), b[i].to_bits()), want, "{i}");
+                assert_eq!((c[i].to_bits(), d[i].to_bits()), want, "{i}");
             }
         }
     }
