@@ -9,13 +9,28 @@
 //! Dryden turbulence, sensor noise) and `F8StallFault-v0` (an effectiveness loss), at
 //! 1024 sub-envs (one chunk, one core) beside the nominal spec at 1024: the cost of the
 //! stochastic parts per plant step.
+//!
+//! `vector_env_cpu/...`: the same 1024 cases in the benchmark thread's CPU time (one
+//! chunk steps on the calling thread), which the machine's other jobs do not inflate:
+//! `--bench 'step/1024'` runs both groups.
+//!
+//! `normals/...` (CPU time): the counter-addressed normal pairs alone (`robust::gauss`), 1024 a
+//! call as one interval of a chunk draws them: by key and counter (`fill`, masked, as
+//! before the lanes kept their states) and by state (`fill_states`, as the lanes
+//! draw now); per pair, the time over 1024.
 
 use std::hint::black_box;
 use std::time::Duration;
 
+use criterion::measurement::{Measurement, WallTime};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use f8_plant::env::{Autoreset, VectorEnv};
+use f8_plant::robust::gauss;
 use f8_plant::{EnvSpec, PlantState};
+
+#[path = "common/cpu_time.rs"]
+mod cpu_time;
+use cpu_time::ThreadCpuTime;
 
 fn vector_env(spec: &EnvSpec, n: usize) -> VectorEnv {
     let mut v = VectorEnv::new(spec, n, None, Autoreset::NextStep).expect("a valid size");
@@ -31,7 +46,6 @@ fn vector_env(spec: &EnvSpec, n: usize) -> VectorEnv {
 }
 
 fn step(c: &mut Criterion) {
-    let mut g = c.benchmark_group("vector_env");
     let cases = [
         ("F8Stall-v0", 64usize),
         ("F8Stall-v0", 1024),
@@ -39,7 +53,21 @@ fn step(c: &mut Criterion) {
         ("F8StallFault-v0", 1024),
         ("F8Stall-v0", 4096),
     ];
-    for (id, n) in cases {
+    step_cases(c, "vector_env", &cases);
+}
+
+fn step_cpu(c: &mut Criterion<ThreadCpuTime>) {
+    let cases = [
+        ("F8Stall-v0", 1024),
+        ("F8StallRobust-v0", 1024),
+        ("F8StallFault-v0", 1024),
+    ];
+    step_cases(c, "vector_env_cpu", &cases);
+}
+
+fn step_cases<M: Measurement>(c: &mut Criterion<M>, group: &str, cases: &[(&str, usize)]) {
+    let mut g = c.benchmark_group(group);
+    for &(id, n) in cases {
         let spec = EnvSpec::builtin(id).expect("a built-in id");
         let mut v = vector_env(&spec, n);
         let actions = vec![0.05; n];
@@ -63,6 +91,35 @@ fn step(c: &mut Criterion) {
     g.finish();
 }
 
+fn normals(c: &mut Criterion<ThreadCpuTime>) {
+    let n = 1024;
+    let mut g = c.benchmark_group("normals");
+    g.throughput(Throughput::Elements(n as u64));
+    let keys: Vec<u64> = (0..n as u64).map(|i| gauss::key(i, 3)).collect();
+    let counters: Vec<u64> = (0..n as u64).map(|i| 100 + i % 7).collect();
+    let mask = vec![1.0; n];
+    let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
+    g.bench_function("fill/1024", |bench| {
+        bench.iter(|| {
+            gauss::fill_dispatched(&keys, black_box(&counters), &mask, &mut a, &mut b);
+            a[0]
+        })
+    });
+    let states: Vec<u64> = keys
+        .iter()
+        .zip(&counters)
+        .map(|(&k, &c)| gauss::state(k, c))
+        .collect();
+    let (mut x, mut y) = (vec![0f32; n], vec![0f32; n]);
+    g.bench_function("fill_states/1024", |bench| {
+        bench.iter(|| {
+            gauss::fill_states_dispatched(black_box(&states), 0, &mut x, &mut y);
+            x[0]
+        })
+    });
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
@@ -70,4 +127,13 @@ criterion_group! {
         .measurement_time(Duration::from_secs(3));
     targets = step
 }
-criterion_main!(benches);
+
+criterion_group! {
+    name = cpu_benches;
+    config = Criterion::default()
+        .with_measurement(ThreadCpuTime(WallTime))
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
+    targets = step_cpu, normals
+}
+criterion_main!(benches, cpu_benches);

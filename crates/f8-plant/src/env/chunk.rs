@@ -385,13 +385,6 @@ impl Chunk {
             &mut out.altitude_m[..m],
         );
         let obs = &mut out.obs[..m * D];
-        let seen: [&[f64]; 3] = match &self.air {
-            Some(air) if SENSED => {
-                let [a, t, p] = air.measured();
-                [&a[..m], &t[..m], &p[..m]]
-            }
-            _ => [alpha, theta, q],
-        };
         let horizon = rules.horizon_intervals as f64;
         for j in 0..m {
             let stepped = ALL || live[j] != 0.0;
@@ -408,27 +401,17 @@ impl Chunk {
             terminated[j] = dep;
             truncated[j] = trunc;
             stepped_out[j] = stepped;
-            let shown = if SENSED {
-                let pick = |measured: f64, true_value: f64| {
-                    if stepped {
-                        measured
-                    } else {
-                        true_value
-                    }
-                };
-                [
-                    pick(seen[0][j], s[0]),
-                    pick(seen[1][j], s[1]),
-                    pick(seen[2][j], s[2]),
-                    s[3],
-                ]
-            } else {
-                s
-            };
-            rules.observe(&shown, &mut obs[j * D..(j + 1) * D]);
+            if !SENSED {
+                rules.observe(&s, &mut obs[j * D..(j + 1) * D]);
+            }
             let applied_deg = rules.applied(commands[j], s[3]).to_degrees();
             elevator_deg[j] = if stepped { applied_deg } else { 0.0 };
             altitude_m[j] = if stepped { altitude[j] } else { 0.0 };
+        }
+        if let Some(air) = self.air.as_ref().filter(|_| SENSED) {
+            let [ma, mt, mq] = air.measured();
+            let measured = [&ma[..m], &mt[..m], &mq[..m]];
+            observe_measured::<D, ALL>(rules, live, measured, [alpha, theta, q, elev], obs);
         }
     }
 
@@ -502,15 +485,13 @@ impl Chunk {
             air.measure(robust, &self.live, &self.batch);
         }
         self.finish_step(rules, idle == 0, max_decisions as f64, &mut out);
-        if let Some(robust) = &rules.robust {
-            if robust.sensor.is_some() {
-                if self.air.is_none() {
-                    for j in 0..m {
-                        if out.stepped[j] {
-                            self.worlds[j].measure(robust);
-                            let seen = flat(&self.observed(j));
-                            rules.observe(&seen, &mut out.obs[j * d..(j + 1) * d]);
-                        }
+        if let Some(robust) = rules.robust.as_ref().filter(|r| r.sensor.is_some()) {
+            if self.air.is_none() {
+                for j in 0..m {
+                    if out.stepped[j] {
+                        self.worlds[j].measure(robust);
+                        let seen = flat(&self.observed(j));
+                        rules.observe(&seen, &mut out.obs[j * d..(j + 1) * d]);
                     }
                 }
             }
@@ -559,6 +540,33 @@ impl Chunk {
         }
         result.hungry.sort_unstable();
         result
+    }
+}
+
+/// The observations of a step with sensors: of a sub-env that stepped (`live`) its
+/// measurement (alpha, theta, q) and true elevator, of the others their state, as
+/// the single env's `Rules::observe` of `World::observed`. Its own function, every
+/// array an argument, so that the compiler knows none aliases `obs` and vectorises.
+#[inline(always)]
+fn observe_measured<const D: usize, const ALL: bool>(
+    rules: &Rules,
+    live: &[f64],
+    measured: [&[f64]; 3],
+    state: [&[f64]; 4],
+    obs: &mut [f32],
+) {
+    let m = live.len();
+    let [ma, mt, mq] = measured.map(|c| &c[..m]);
+    let [alpha, theta, q, elev] = state.map(|c| &c[..m]);
+    let obs = &mut obs[..m * D];
+    for j in 0..m {
+        let stepped = ALL || live[j] != 0.0;
+        let shown = if stepped {
+            [ma[j], mt[j], mq[j], elev[j]]
+        } else {
+            [alpha[j], theta[j], q[j], elev[j]]
+        };
+        rules.observe(&shown, &mut obs[j * D..(j + 1) * D]);
     }
 }
 
