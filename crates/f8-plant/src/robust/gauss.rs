@@ -148,7 +148,6 @@ pub fn fill_states(states: &[u64], offset: u64, first: &mut [f32], second: &mut 
     let n = states.len();
     let (first, second) = (&mut first[..n], &mut second[..n]);
     let (mut high, mut low) = ([0u32; BLOCK], [0u32; BLOCK]);
-    let (mut x, mut y) = ([0f32; BLOCK], [0f32; BLOCK]);
     for start in (0..n).step_by(BLOCK) {
         let m = BLOCK.min(n - start);
         for (i, &s) in states[start..start + m].iter().enumerate() {
@@ -156,12 +155,10 @@ pub fn fill_states(states: &[u64], offset: u64, first: &mut [f32], second: &mut 
             high[i] = (b >> 32) as u32;
             low[i] = b as u32;
         }
-        // A whole block, a fixed trip count: no remainder loop for the vectoriser.
-        for i in 0..BLOCK {
+        let (x, y) = (&mut first[start..start + m], &mut second[start..start + m]);
+        for i in 0..m {
             [x[i], y[i]] = pair_from_halves(high[i], low[i]);
         }
-        first[start..start + m].copy_from_slice(&x[..m]);
-        second[start..start + m].copy_from_slice(&y[..m]);
     }
 }
 
