@@ -1,7 +1,8 @@
 //! The per-interval random parts of many drawn plants, as structure-of-arrays: the
 //! Dryden filters' states, the faults' switching times and the sensors' last
 //! measurements of a chunk of sub-envs, advanced for all of them in one branch-free
-//! pass each (AVX2 where the CPU has it), their normals drawn by `gauss::fill`.
+//! pass each (AVX2 where the CPU has it), their normals drawn by `gauss::fill_states`
+//! from each stream's SplitMix64 state, which a lane keeps and moves on by a stride.
 //!
 //! Each lane is the `World` of its sub-env, operation for operation: the same
 //! `Dryden::next`, the same `measured`, the same counter-addressed normals, so a
