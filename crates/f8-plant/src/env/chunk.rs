@@ -338,18 +338,25 @@ impl Chunk {
         max_decisions: f64,
         out: &mut Out<'_>,
     ) {
-        match (rules.obs_dim, all) {
-            (3, true) => self.finish_step_dim::<3, true>(rules, max_decisions, out),
-            (3, false) => self.finish_step_dim::<3, false>(rules, max_decisions, out),
-            (_, true) => self.finish_step_dim::<4, true>(rules, max_decisions, out),
-            (_, false) => self.finish_step_dim::<4, false>(rules, max_decisions, out),
+        let sensed = self.air.as_ref().is_some_and(|a| a.sensed());
+        match (rules.obs_dim, all, sensed) {
+            (3, true, false) => self.finish_step_dim::<3, true, false>(rules, max_decisions, out),
+            (3, false, false) => self.finish_step_dim::<3, false, false>(rules, max_decisions, out),
+            (_, true, false) => self.finish_step_dim::<4, true, false>(rules, max_decisions, out),
+            (_, false, false) => self.finish_step_dim::<4, false, false>(rules, max_decisions, out),
+            (3, true, true) => self.finish_step_dim::<3, true, true>(rules, max_decisions, out),
+            (3, false, true) => self.finish_step_dim::<3, false, true>(rules, max_decisions, out),
+            (_, true, true) => self.finish_step_dim::<4, true, true>(rules, max_decisions, out),
+            (_, false, true) => self.finish_step_dim::<4, false, true>(rules, max_decisions, out),
         }
     }
 
     /// Branch-free over the sub-envs; `D` the observation's width, so that its
-    /// rows are fixed-size writes; `ALL`: every sub-env flew this step.
+    /// rows are fixed-size writes; `ALL`: every sub-env flew this step; `SENSED`:
+    /// the sub-envs that stepped show the air lanes' new measurement (already
+    /// taken), the others their state, as the single env's `observe` of `observed`.
     #[inline(always)]
-    fn finish_step_dim<const D: usize, const ALL: bool>(
+    fn finish_step_dim<const D: usize, const ALL: bool, const SENSED: bool>(
         &mut self,
         rules: &Rules,
         max_decisions: f64,
@@ -394,10 +401,17 @@ impl Chunk {
             terminated[j] = dep;
             truncated[j] = trunc;
             stepped_out[j] = stepped;
-            rules.observe(&s, &mut obs[j * D..(j + 1) * D]);
+            if !SENSED {
+                rules.observe(&s, &mut obs[j * D..(j + 1) * D]);
+            }
             let applied_deg = rules.applied(commands[j], s[3]).to_degrees();
             elevator_deg[j] = if stepped { applied_deg } else { 0.0 };
             altitude_m[j] = if stepped { altitude[j] } else { 0.0 };
+        }
+        if let Some(air) = self.air.as_ref().filter(|_| SENSED) {
+            let [ma, mt, mq] = air.measured();
+            let measured = [&ma[..m], &mt[..m], &mq[..m]];
+            observe_measured::<D, ALL>(rules, live, measured, [alpha, theta, q, elev], obs);
         }
     }
 
@@ -464,21 +478,20 @@ impl Chunk {
         for (j, state) in &held {
             self.batch.set(*j, state);
         }
+        // A new measurement for each sub-env that steps (`live`), as the single env
+        // takes one after each of its steps: by the air lanes before the outputs,
+        // which show it; by each world after them.
+        if let (Some(robust), Some(air)) = (&rules.robust, &mut self.air) {
+            air.measure(robust, &self.live, &self.batch);
+        }
         self.finish_step(rules, idle == 0, max_decisions as f64, &mut out);
-        if let Some(robust) = &rules.robust {
-            if robust.sensor.is_some() {
-                // A new measurement for each sub-env that stepped, as the single env
-                // takes one after each of its steps.
-                if let Some(air) = &mut self.air {
-                    air.measure(robust, out.stepped, &self.batch);
-                    air.write_observations(&rules.obs_high, d, out.stepped, out.obs);
-                } else {
-                    for j in 0..m {
-                        if out.stepped[j] {
-                            self.worlds[j].measure(robust);
-                            let seen = flat(&self.observed(j));
-                            rules.observe(&seen, &mut out.obs[j * d..(j + 1) * d]);
-                        }
+        if let Some(robust) = rules.robust.as_ref().filter(|r| r.sensor.is_some()) {
+            if self.air.is_none() {
+                for j in 0..m {
+                    if out.stepped[j] {
+                        self.worlds[j].measure(robust);
+                        let seen = flat(&self.observed(j));
+                        rules.observe(&seen, &mut out.obs[j * d..(j + 1) * d]);
                     }
                 }
             }
@@ -527,6 +540,33 @@ impl Chunk {
         }
         result.hungry.sort_unstable();
         result
+    }
+}
+
+/// The observations of a step with sensors: of a sub-env that stepped (`live`) its
+/// measurement (alpha, theta, q) and true elevator, of the others their state, as
+/// the single env's `Rules::observe` of `World::observed`. Its own function, every
+/// array an argument, so that the compiler knows none aliases `obs` and vectorises.
+#[inline(always)]
+fn observe_measured<const D: usize, const ALL: bool>(
+    rules: &Rules,
+    live: &[f64],
+    measured: [&[f64]; 3],
+    state: [&[f64]; 4],
+    obs: &mut [f32],
+) {
+    let m = live.len();
+    let [ma, mt, mq] = measured.map(|c| &c[..m]);
+    let [alpha, theta, q, elev] = state.map(|c| &c[..m]);
+    let obs = &mut obs[..m * D];
+    for j in 0..m {
+        let stepped = ALL || live[j] != 0.0;
+        let shown = if stepped {
+            [ma[j], mt[j], mq[j], elev[j]]
+        } else {
+            [alpha[j], theta[j], q[j], elev[j]]
+        };
+        rules.observe(&shown, &mut obs[j * D..(j + 1) * D]);
     }
 }
 
