@@ -100,19 +100,8 @@ fn a_resumed_run_ends_where_an_uninterrupted_one_does() {
     full.train(|_, _| {});
     let want = full.to_file().to_json();
     for stop_after in [1, 3] {
-        let mut t = Trainer::new(&spec, &keep_best(), 5).unwrap();
-        for _ in 0..stop_after {
-            t.run_cycle();
-        }
-        let checkpoint = t.to_file().to_json();
-        drop(t);
-        let mut resumed = Trainer::from_file(PolicyFile::from_json(&checkpoint).unwrap()).unwrap();
-        resumed.train(|_, _| {});
-        assert_eq!(
-            resumed.to_file().to_json(),
-            want,
-            "stopped after {stop_after}"
-        );
+        let resumed = common::resumed_after(&spec, &keep_best(), 5, stop_after);
+        assert_eq!(resumed, want, "stopped after {stop_after}");
     }
 }
 

@@ -50,20 +50,9 @@ fn resumed_run_ends_where_an_uninterrupted_one_does() {
     let config = small_config();
     let full = trained(&spec, 11);
     for stop_after in [0, 1, 2] {
-        let mut t = Trainer::new(&spec, &config, 11).unwrap();
-        for _ in 0..stop_after {
-            t.run_cycle();
-        }
         // Interrupted: only the checkpoint file survives.
-        let checkpoint = t.to_file().to_json();
-        drop(t);
-        let mut resumed = Trainer::from_file(PolicyFile::from_json(&checkpoint).unwrap()).unwrap();
-        resumed.train(|_, _| {});
-        assert_eq!(
-            resumed.to_file().to_json(),
-            full.to_json(),
-            "resumed after {stop_after} cycles"
-        );
+        let resumed = common::resumed_after(&spec, &config, 11, stop_after);
+        assert_eq!(resumed, full.to_json(), "resumed after {stop_after} cycles");
     }
 }
 

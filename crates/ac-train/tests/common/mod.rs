@@ -61,3 +61,17 @@ pub fn filling_disk(fail_from: usize) -> (Writer, Rc<Cell<usize>>) {
     });
     (writer, calls)
 }
+
+/// The finished file of a run stopped after `cycles` cycles (only its checkpoint kept,
+/// the trainer dropped) and resumed from that checkpoint.
+pub fn resumed_after(spec: &EnvSpec, config: &TrainConfig, seed: u64, cycles: usize) -> String {
+    let mut t = Trainer::new(spec, config, seed).unwrap();
+    for _ in 0..cycles {
+        t.run_cycle();
+    }
+    let checkpoint = t.to_file().to_json();
+    drop(t);
+    let mut resumed = Trainer::from_file(PolicyFile::from_json(&checkpoint).unwrap()).unwrap();
+    resumed.train(|_, _| {});
+    resumed.to_file().to_json()
+}
