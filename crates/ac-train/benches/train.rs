@@ -124,6 +124,41 @@ fn command(c: &mut Criterion) {
     for controller in [&policy as &dyn Controller, &third] {
         assert!(run_from_alpha(&spec, controller, 20.0).recovered);
     }
+    // A step's commands for 1024 flights at once (what the batch flights ask for), in
+    // lanes against one by one.
+    let states: Vec<PlantState> = (0..1024)
+        .map(|i| {
+            let f = i as f64 / 1024.0;
+            PlantState::new(0.7 * f - 0.1, 0.3 - 0.5 * f, 0.4 * f - 0.2, 0.0)
+        })
+        .collect();
+    let mut out = vec![0.0; states.len()];
+    let mut group = c.benchmark_group("command_many");
+    group.bench_function("adaptive_critic_1024", |b| {
+        b.iter(|| policy.command_many(black_box(&states), &mut out))
+    });
+    group.bench_function("adaptive_critic_1024_one_by_one", |b| {
+        b.iter(|| {
+            for (c, s) in out.iter_mut().zip(black_box(&states)) {
+                *c = policy.command(s);
+            }
+        })
+    });
+    group.finish();
+
+    // The envelope scan (901 starts flown in lockstep, then the bisection): where the
+    // critic's commands are asked for a step's flights at once (`command_many`).
+    let options = f8_plant::envelope::EnvelopeOptions::default();
+    let mut group = c.benchmark_group("envelope");
+    group.sample_size(10);
+    group.bench_function("adaptive_critic", |b| {
+        b.iter(|| f8_plant::envelope::envelope(&spec, &policy, black_box(&options)))
+    });
+    group.bench_function("third_order", |b| {
+        b.iter(|| f8_plant::envelope::envelope(&spec, &third, black_box(&options)))
+    });
+    group.finish();
+
     let mut group = c.benchmark_group("protocol");
     group.bench_function("adaptive_critic", |b| {
         b.iter(|| run_from_alpha(&spec, &policy, black_box(20.0)))

@@ -133,6 +133,70 @@ impl<const N: usize, const H1: usize, const H2: usize, const M: usize> Fixed<N, 
     }
 }
 
+/// The action networks' command for four states at once, in AVX2 lanes
+/// ([`crate::lanes`]): each lane the scalar [`Fixed::forward`]'s bits (the same
+/// operations in the same order, and the C library's `tanh`).
+#[cfg(target_arch = "x86_64")]
+impl<const N: usize, const H1: usize, const H2: usize> Fixed<N, H1, H2, 1> {
+    /// `G` groups of four rows, each group's lanes interleaved with the others' so that
+    /// their dependency chains (two `tanh` layers) overlap.
+    // The index loops walk the weights and the lanes' arrays together.
+    #[allow(clippy::needless_range_loop)]
+    #[target_feature(enable = "avx2,fma")]
+    fn forward_lanes<const G: usize>(&self, x: &[[[f64; 4]; 4]; G]) -> [[f64; 4]; G] {
+        use crate::lanes::{splat, tanh};
+        use core::arch::x86_64::*;
+        #[inline]
+        #[target_feature(enable = "avx2,fma")]
+        fn dot<const G: usize>(w: &[f64], v: &[[__m256d; G]]) -> [__m256d; G] {
+            // `net::dot`: the products summed in order from -0.0 (f64's `Sum`).
+            let mut acc = [splat(-0.0); G];
+            for (w, v) in w.iter().zip(v) {
+                for g in 0..G {
+                    acc[g] = _mm256_add_pd(acc[g], _mm256_mul_pd(splat(*w), v[g]));
+                }
+            }
+            acc
+        }
+        let zero = [_mm256_setzero_pd(); G];
+        let mut xs = [zero; N];
+        let mut z0 = [zero; N];
+        for c in 0..N {
+            for g in 0..G {
+                let r = &x[g];
+                xs[c][g] = _mm256_set_pd(r[3][c], r[2][c], r[1][c], r[0][c]);
+                z0[c][g] = _mm256_div_pd(xs[c][g], splat(self.input_scale[c]));
+            }
+        }
+        let mut h1 = [zero; H1];
+        for i in 0..H1 {
+            let d = dot(&self.w1[i], &z0);
+            for g in 0..G {
+                h1[i][g] = tanh(_mm256_add_pd(splat(self.b1[i]), d[g]));
+            }
+        }
+        let mut h2 = [zero; H2];
+        for j in 0..H2 {
+            let d = dot(&self.w2[j], &h1);
+            for g in 0..G {
+                h2[j][g] = tanh(_mm256_add_pd(splat(self.b2[j]), d[g]));
+            }
+        }
+        let (d3, dl) = (dot(&self.w3[0], &h2), dot(&self.linear[0], &xs));
+        let mut out = [[0.0; 4]; G];
+        for g in 0..G {
+            let y = _mm256_mul_pd(
+                splat(self.output_scale[0]),
+                _mm256_add_pd(splat(self.b3[0]), d3[g]),
+            );
+            let y = _mm256_add_pd(y, _mm256_sub_pd(dl[g], splat(self.offset[0])));
+            // SAFETY: `out[g]` holds four f64.
+            unsafe { _mm256_storeu_pd(out[g].as_mut_ptr(), y) };
+        }
+        out
+    }
+}
+
 /// The sizes with a fixed-size kernel: the default networks (`action_hidden = [4, 4]`,
 /// `critic_hidden = [8, 8]`) of the 3-state plant and of the lag's 4 states.
 #[derive(Debug, Clone, PartialEq)]
@@ -164,6 +228,27 @@ impl Kernel {
             [4, 8, 8, 4] => Kernel::Critic4(Box::new(Fixed::new(net, offset, linear))),
             _ => return None,
         })
+    }
+
+    /// An action network's outputs for four inputs (rows, the first `inputs` used) in
+    /// lanes, where this CPU takes them ([`crate::lanes::available`]); `None` for a
+    /// critic or without the lanes.
+    #[inline]
+    pub(crate) fn action_lanes<const G: usize>(
+        &self,
+        x: &[[[f64; 4]; 4]; G],
+    ) -> Option<[[f64; 4]; G]> {
+        #[cfg(target_arch = "x86_64")]
+        if crate::lanes::available() {
+            // SAFETY: `available` has checked AVX2 and FMA.
+            return match self {
+                Kernel::Action3(k) => Some(unsafe { k.forward_lanes(x) }),
+                Kernel::Action4(k) => Some(unsafe { k.forward_lanes(x) }),
+                _ => None,
+            };
+        }
+        let _ = x;
+        None
     }
 
     #[inline]
@@ -221,6 +306,41 @@ mod tests {
                     let (gy, gj) = general.forward_with_input_jacobian(&x);
                     assert_eq!(bits(&fy), bits(&gy), "{sizes:?} {origin:?} {x:?}");
                     assert_eq!(bits(&fj), bits(&gj), "{sizes:?} {origin:?} {x:?}");
+                }
+            }
+        }
+    }
+
+    /// The action kernels' lanes give each state the scalar forward's bits, on random
+    /// networks of every origin, at trim, small, stall-region and saturating states.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn action_lanes_give_the_scalar_bits() {
+        if !crate::lanes::available() {
+            return; // no lanes on this CPU: the callers take the scalar code
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        for sizes in [[3, 4, 4, 1], [4, 4, 4, 1]] {
+            for origin in [Origin::Free, Origin::Zero, Origin::Flat] {
+                let n = sizes[0];
+                let input_scale = (0..n).map(|_| rng.random_range(0.1..2.0)).collect();
+                let mut net = Network::new(sizes, input_scale, vec![0.7], origin, 1.0, &mut rng);
+                net.weights
+                    .iter_mut()
+                    .for_each(|w| *w += rng.random_range(-0.5..0.5));
+                net.linear = (0..n).map(|_| rng.random_range(-3.0..3.0)).collect();
+                let fast = net.prepare();
+                let kernel = fast.kernel.as_ref().unwrap();
+                for i in 0..20_000 {
+                    let rows: [[f64; 4]; 4] = std::array::from_fn(|r| {
+                        let spread = [0.0, 1e-6, 0.3, 1.0, 30.0][(i + r) % 5];
+                        std::array::from_fn(|_| spread * rng.random_range(-1.0..1.0))
+                    });
+                    let lanes = kernel.action_lanes(&[rows]).unwrap()[0];
+                    for (row, y) in rows.iter().zip(lanes) {
+                        let want = fast.forward(&row[..n])[0];
+                        assert_eq!(y.to_bits(), want.to_bits(), "{sizes:?} {origin:?} {row:?}");
+                    }
                 }
             }
         }

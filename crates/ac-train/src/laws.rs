@@ -77,6 +77,24 @@ impl Costate for CriticNet {
     }
 }
 
+impl ActionNet {
+    /// The commands before the clip of `4 G` states at once, in AVX2 lanes, where this
+    /// CPU takes them; each the bits of [`ActionLaw::preclip`].
+    pub(crate) fn preclip_lanes<const G: usize>(
+        &self,
+        states: &[PlantState],
+    ) -> Option<[[f64; 4]; G]> {
+        let kernel = self.0.kernel.as_ref()?;
+        let rows: [[[f64; 4]; 4]; G] = std::array::from_fn(|g| {
+            std::array::from_fn(|i| {
+                let s = states[4 * g + i].as_slice();
+                [s[0], s[1], s[2], s[3]]
+            })
+        });
+        kernel.action_lanes(&rows)
+    }
+}
+
 impl ActionLaw for ActionNet {
     fn preclip(&self, x: &PlantState) -> f64 {
         let n = self.0.network().inputs();

@@ -30,6 +30,8 @@ pub mod drawn;
 pub mod fit;
 mod fixed;
 mod gram;
+#[cfg(target_arch = "x86_64")]
+mod lanes;
 pub mod laws;
 pub mod net;
 pub mod policy;

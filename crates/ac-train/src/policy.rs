@@ -549,4 +549,28 @@ impl Controller for Policy {
     fn command(&self, state: &PlantState) -> f64 {
         self.preclip(state).clamp(-self.limit_rad, self.limit_rad)
     }
+
+    /// Eight at a time in lanes where the CPU takes them (`command`'s bits each).
+    fn command_many(&self, states: &[PlantState], commands_rad: &mut [f64]) {
+        const AT_ONCE: usize = 8;
+        let mut outs = commands_rad.chunks_exact_mut(AT_ONCE);
+        let mut rows = states.chunks_exact(AT_ONCE);
+        for (out, eight) in (&mut outs).zip(&mut rows) {
+            match self.action.preclip_lanes::<2>(eight) {
+                Some(u) => {
+                    for (c, u) in out.iter_mut().zip(u.iter().flatten()) {
+                        *c = u.clamp(-self.limit_rad, self.limit_rad);
+                    }
+                }
+                None => {
+                    for (c, s) in out.iter_mut().zip(eight) {
+                        *c = self.command(s);
+                    }
+                }
+            }
+        }
+        for (c, s) in outs.into_remainder().iter_mut().zip(rows.remainder()) {
+            *c = self.command(s);
+        }
+    }
 }

@@ -13,6 +13,16 @@ use crate::plant::PlantState;
 pub trait Controller: Send + Sync {
     fn name(&self) -> &str;
     fn command(&self, state: &PlantState) -> f64;
+
+    /// `commands_rad[i] = command(&states[i])`, bit for bit. The batch flights (envelope
+    /// scans, region maps, robust scores) ask for a step's commands at once, so a
+    /// controller whose command costs more than a plant step can compute several
+    /// together (the adaptive critic's action network takes four in AVX2 lanes).
+    fn command_many(&self, states: &[PlantState], commands_rad: &mut [f64]) {
+        for (c, s) in commands_rad.iter_mut().zip(states) {
+            *c = self.command(s);
+        }
+    }
 }
 
 /// `u = -K x` on `[alpha, theta, pitch_rate, elevator]`.

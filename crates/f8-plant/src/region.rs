@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::controller::Controller;
-use crate::env::fly::{fly_batch, BatchPolicy, FlyError, PolicyInput};
+use crate::env::fly::{commands_of_flying, fly_batch, BatchPolicy, FlyError, PolicyInput};
 use crate::env::pool;
 use crate::envelope::Criterion;
 use crate::plant::PlantState;
@@ -306,9 +306,7 @@ impl BatchPolicy for ParallelControllerPolicy<'_> {
             .zip(input.flying.chunks(COMMAND_CHUNK))
             .collect();
         pool::run_all(jobs, |((out, states), flying)| {
-            for ((c, s), &f) in out.iter_mut().zip(states).zip(flying) {
-                *c = if f { controller.command(s) } else { 0.0 };
-            }
+            commands_of_flying(controller, states, flying, out);
         });
         Ok(())
     }

@@ -52,10 +52,23 @@ pub struct ControllerPolicy<'a>(pub &'a dyn Controller);
 impl BatchPolicy for ControllerPolicy<'_> {
     type Error = Infallible;
     fn commands(&mut self, input: &PolicyInput<'_>, out: &mut [f64]) -> Result<(), Infallible> {
-        for ((c, s), &f) in out.iter_mut().zip(input.states).zip(input.flying) {
-            *c = if f { self.0.command(s) } else { 0.0 };
-        }
+        commands_of_flying(self.0, input.states, input.flying, out);
         Ok(())
+    }
+}
+
+/// The controller's commands for the flying states, 0 for the others.
+pub(crate) fn commands_of_flying(
+    controller: &dyn Controller,
+    states: &[PlantState],
+    flying: &[bool],
+    out: &mut [f64],
+) {
+    controller.command_many(states, out);
+    for (c, &f) in out.iter_mut().zip(flying) {
+        if !f {
+            *c = 0.0;
+        }
     }
 }
 
