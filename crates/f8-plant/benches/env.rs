@@ -97,14 +97,6 @@ fn normals(c: &mut Criterion<ThreadCpuTime>) {
     g.throughput(Throughput::Elements(n as u64));
     let keys: Vec<u64> = (0..n as u64).map(|i| gauss::key(i, 3)).collect();
     let counters: Vec<u64> = (0..n as u64).map(|i| 100 + i % 7).collect();
-    let mask = vec![1.0; n];
-    let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
-    g.bench_function("fill/1024", |bench| {
-        bench.iter(|| {
-            gauss::fill_dispatched(&keys, black_box(&counters), &mask, &mut a, &mut b);
-            a[0]
-        })
-    });
     let states: Vec<u64> = keys
         .iter()
         .zip(&counters)

@@ -91,11 +91,6 @@ pub fn state(key: u64, counter: u64) -> u64 {
 /// What the state moves by from one pair of a stream to the next.
 pub const STRIDE: u64 = GOLDEN;
 
-#[inline(always)]
-fn bits(key: u64, counter: u64) -> u64 {
-    mix(state(key, counter))
-}
-
 /// The pair number `counter` of the stream `key`.
 #[inline(always)]
 pub fn pair(key: u64, counter: u64) -> [f32; 2] {
@@ -109,38 +104,9 @@ pub fn pair_at(state: u64) -> [f32; 2] {
     pair_from_halves((b >> 32) as u32, b as u32)
 }
 
-/// `first[i], second[i] = pair(keys[i], counters[i])` for every `i` where `mask[i]`
-/// is not 0; the others are left as they were. Plain loops over plain arrays, in
-/// blocks: the integer part runs four 64-bit lanes wide, the `f32` part eight.
-#[inline(always)]
-pub fn fill(keys: &[u64], counters: &[u64], mask: &[f64], first: &mut [f64], second: &mut [f64]) {
-    const BLOCK: usize = 64;
-    let n = keys.len();
-    let (counters, mask) = (&counters[..n], &mask[..n]);
-    let (first, second) = (&mut first[..n], &mut second[..n]);
-    let (mut high, mut low) = ([0u32; BLOCK], [0u32; BLOCK]);
-    let (mut x, mut y) = ([0f32; BLOCK], [0f32; BLOCK]);
-    for start in (0..n).step_by(BLOCK) {
-        let m = BLOCK.min(n - start);
-        for i in 0..m {
-            let b = bits(keys[start + i], counters[start + i]);
-            high[i] = (b >> 32) as u32;
-            low[i] = b as u32;
-        }
-        for i in 0..BLOCK {
-            [x[i], y[i]] = pair_from_halves(high[i], low[i]);
-        }
-        for i in 0..m {
-            let on = mask[start + i] != 0.0;
-            let (f, s) = (&mut first[start + i], &mut second[start + i]);
-            *f = if on { x[i] as f64 } else { *f };
-            *s = if on { y[i] as f64 } else { *s };
-        }
-    }
-}
-
-/// `first[i], second[i] = pair_at(states[i] + offset)` (wrapping) for every `i`, as
-/// `fill` in blocks, without a mask: the lanes' scratch, which they select from.
+/// `first[i], second[i] = pair_at(states[i] + offset)` (wrapping) for every `i`: the
+/// lanes' scratch, which they select from. Plain loops over plain arrays, in blocks:
+/// the integer part runs four 64-bit lanes wide, the `f32` part eight.
 /// `offset` is a multiple of [`STRIDE`]: the pair that many after each lane's.
 #[inline(always)]
 pub fn fill_states(states: &[u64], offset: u64, first: &mut [f32], second: &mut [f32]) {
@@ -162,22 +128,6 @@ pub fn fill_states(states: &[u64], offset: u64, first: &mut [f32], second: &mut 
     }
 }
 
-/// `fill`, compiled for AVX2 when the CPU has it.
-pub fn fill_dispatched(
-    keys: &[u64],
-    counters: &[u64],
-    mask: &[f64],
-    first: &mut [f64],
-    second: &mut [f64],
-) {
-    #[cfg(target_arch = "x86_64")]
-    if crate::isa::has_avx2() {
-        // SAFETY: the CPU has AVX2, as just checked.
-        return unsafe { fill_avx2(keys, counters, mask, first, second) };
-    }
-    fill(keys, counters, mask, first, second)
-}
-
 /// `fill_states`, compiled for AVX2 when the CPU has it (the lanes call
 /// `fill_states` from their own AVX2-compiled passes).
 pub fn fill_states_dispatched(states: &[u64], offset: u64, first: &mut [f32], second: &mut [f32]) {
@@ -193,12 +143,6 @@ pub fn fill_states_dispatched(states: &[u64], offset: u64, first: &mut [f32], se
 #[target_feature(enable = "avx2")]
 fn fill_states_avx2(states: &[u64], offset: u64, first: &mut [f32], second: &mut [f32]) {
     fill_states(states, offset, first, second)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn fill_avx2(keys: &[u64], counters: &[u64], mask: &[f64], first: &mut [f64], second: &mut [f64]) {
-    fill(keys, counters, mask, first, second)
 }
 
 #[cfg(test)]
@@ -261,38 +205,6 @@ mod tests {
         assert!((tail - 0.045_500).abs() < 0.0012, "P(|z| > 2) = {tail}");
         assert!((cross / n as f64).abs() < 0.008, "the pair's correlation");
         assert!((lag / count).abs() < 0.006, "successive draws' correlation");
-    }
-
-    #[test]
-    fn the_vector_fill_is_the_scalar_pair_bit_for_bit() {
-        let n = 1031;
-        let keys: Vec<u64> = (0..n as u64).map(|i| key(i, 4)).collect();
-        let counters: Vec<u64> = (0..n as u64).map(|i| i * 7 % 13).collect();
-        let mask: Vec<f64> = (0..n).map(|i| (i % 5 != 0) as u8 as f64).collect();
-        let (mut a, mut b) = (vec![9.0; n], vec![9.0; n]);
-        // The dispatched loop (AVX2 on a CPU that has it) and the portable one.
-        for portable in [false, true] {
-            a.fill(9.0);
-            b.fill(9.0);
-            if portable {
-                fill(&keys, &counters, &mask, &mut a, &mut b);
-            } else {
-                fill_dispatched(&keys, &counters, &mask, &mut a, &mut b);
-            }
-            for i in 0..n {
-                let [x, y] = pair(keys[i], counters[i]);
-                let want = if mask[i] != 0.0 {
-                    (x as f64, y as f64)
-                } else {
-                    (9.0, 9.0)
-                };
-                assert_eq!(
-                    (a[i].to_bits(), b[i].to_bits()),
-                    (want.0.to_bits(), want.1.to_bits()),
-                    "{i}"
-                );
-            }
-        }
     }
 
     /// The lanes' fill over states, at the state and one stride on, is the scalar
