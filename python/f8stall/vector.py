@@ -216,11 +216,10 @@ class F8StallVectorEnv(VectorEnv):
             info["_elevator_deg"],
         )
         ended_mask = ended["mask"]
+        # The metrics in the batched form already: each key with its "_" mask.
         metrics = ended["metrics"]
         if self.autoreset_mode != AutoresetMode.SAME_STEP:
-            for key, value in metrics.items():
-                info[key] = value
-                info["_" + key] = ended_mask
+            info.update(metrics)
             return obs, rewards, terminated, truncated, info
         # SAME_STEP: what ended is reported under final_*; the top level holds the new
         # episodes' (empty) reset infos for those sub-envs.
@@ -229,11 +228,13 @@ class F8StallVectorEnv(VectorEnv):
         final_obs = ended["final_obs"]
         for i in np.flatnonzero(ended_mask):
             final[i] = final_obs[i]
-        final_info: dict[str, Any] = {}
-        ending = {"elevator_deg": elevator_deg, "altitude_m": altitude_m, **metrics}
-        for key, value in ending.items():
-            final_info[key] = value
-            final_info["_" + key] = ended_mask
+        final_info: dict[str, Any] = {
+            "elevator_deg": elevator_deg,
+            "_elevator_deg": ended_mask,
+            "altitude_m": altitude_m,
+            "_altitude_m": ended_mask,
+            **metrics,
+        }
         info = {
             "elevator_deg": elevator_deg,
             "_elevator_deg": running,

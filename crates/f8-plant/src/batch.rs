@@ -62,13 +62,13 @@ impl Batch {
 
     avx2_dispatched! {
         /// Step every plant over one control interval with its own command (rad).
-        pub fn step(&mut self, commands_rad: &[f64]) = step_plain, step_plain_avx2;
+        pub fn step(&mut self, commands_rad: &[f64]) = step_plain, step_plain_avx2, step_plain_avx512;
     }
 
     avx2_dispatched! {
         /// As `step`, also integrating each plant's cost and altitude change.
         pub fn step_with_quadratures(&mut self, commands_rad: &[f64], out: &mut BatchOutputs)
-            = step_quad, step_quad_avx2;
+            = step_quad, step_quad_avx2, step_quad_avx512;
     }
 
     #[inline(always)]

@@ -19,6 +19,21 @@ pub const METRIC_NAMES: [&str; 11] = [
     "final_alpha_deg",
 ];
 
+/// The masks' keys of a batched info, `"_" + name` for each of `METRIC_NAMES`.
+pub const MASKED_METRIC_NAMES: [&str; 11] = [
+    "_recovered",
+    "_diverged",
+    "_cost",
+    "_recovery_time_s",
+    "_peak_alpha_deg",
+    "_time_above_stall_s",
+    "_altitude_loss_m",
+    "_peak_elevator_deg",
+    "_time_at_elevator_limit_s",
+    "_steps",
+    "_final_alpha_deg",
+];
+
 /// Adds the metrics to `dict`. `recovery_time_s` is NaN when the state does not end
 /// in the recovery band: a float either way, so that vector envs batch it as one.
 pub fn add_metrics(dict: &Bound<'_, PyDict>, m: &Metrics) -> PyResult<()> {

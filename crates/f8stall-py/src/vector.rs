@@ -11,7 +11,7 @@ use pyo3::types::{PyDict, PyTuple};
 
 use crate::action;
 use crate::errors::env_error;
-use crate::metrics::METRIC_NAMES;
+use crate::metrics::{MASKED_METRIC_NAMES, METRIC_NAMES};
 use crate::spec::{plant_state, Spec};
 
 /// Sub-envs from which a step releases the GIL: below, releasing and taking it back
@@ -36,70 +36,79 @@ fn autoreset_from(name: &str) -> PyResult<Autoreset> {
     }
 }
 
-/// An N-long array: `fill` everywhere but at the endings, where `value`.
+/// An N-long numpy array, zero but at the endings, where `value`. Made zeroed by numpy
+/// itself (no Rust buffer handed over, which would need a base object per array).
 fn scatter<'py, T: numpy::Element + Copy>(
     py: Python<'py>,
     n: usize,
-    fill: T,
     endings: &[Ending],
     value: impl Fn(&Ending) -> T,
 ) -> Bound<'py, PyArray1<T>> {
-    let mut v = vec![fill; n];
+    let array = PyArray1::<T>::zeros(py, n, false);
+    // SAFETY: the array was made just above and nothing else holds it yet.
+    let slots = unsafe { array.as_slice_mut() }.expect("a new array is contiguous");
     for e in endings {
-        v[e.index] = value(e);
+        slots[e.index] = value(e);
     }
-    PyArray1::from_vec(py, v)
+    array
 }
 
-/// What ended: `{mask, metrics: {name: N-long array}, final_obs (N, d), episode_return,
-/// episode_steps}`; `recovery_time_s` NaN where there is none.
+/// What ended: `{mask, metrics: {name: N-long array, "_" + name: mask}, final_obs (N,
+/// d), episode_return, episode_steps}`, the metrics already in the batched info's form
+/// (each with its mask, in `METRIC_NAMES`' order); `recovery_time_s` NaN where there
+/// is none.
 fn endings_dict<'py>(
     py: Python<'py>,
     n: usize,
     d: usize,
     endings: &[Ending],
 ) -> PyResult<Bound<'py, PyDict>> {
+    let mask = scatter(py, n, endings, |_| true);
     let m = PyDict::new(py);
-    let f = |g: fn(&Ending) -> f64| scatter(py, n, 0.0, endings, g);
-    m.set_item(
-        METRIC_NAMES[0],
-        scatter(py, n, false, endings, |e| e.metrics.recovered),
+    let put = |i: usize, values: Bound<'py, PyAny>| -> PyResult<()> {
+        m.set_item(METRIC_NAMES[i], values)?;
+        m.set_item(MASKED_METRIC_NAMES[i], &mask)
+    };
+    let f = |g: fn(&Ending) -> f64| scatter(py, n, endings, g).into_any();
+    put(
+        0,
+        scatter(py, n, endings, |e| e.metrics.recovered).into_any(),
     )?;
-    m.set_item(
-        METRIC_NAMES[1],
-        scatter(py, n, false, endings, |e| e.metrics.diverged),
+    put(
+        1,
+        scatter(py, n, endings, |e| e.metrics.diverged).into_any(),
     )?;
-    m.set_item(METRIC_NAMES[2], f(|e| e.metrics.cost))?;
-    m.set_item(
-        METRIC_NAMES[3],
-        f(|e| e.metrics.recovery_time_s.unwrap_or(f64::NAN)),
+    put(2, f(|e| e.metrics.cost))?;
+    put(3, f(|e| e.metrics.recovery_time_s.unwrap_or(f64::NAN)))?;
+    put(4, f(|e| e.metrics.peak_alpha_deg))?;
+    put(5, f(|e| e.metrics.time_above_stall_s))?;
+    put(6, f(|e| e.metrics.altitude_loss_m))?;
+    put(7, f(|e| e.metrics.peak_elevator_deg))?;
+    put(8, f(|e| e.metrics.time_at_elevator_limit_s))?;
+    put(
+        9,
+        scatter(py, n, endings, |e| e.metrics.steps as i64).into_any(),
     )?;
-    m.set_item(METRIC_NAMES[4], f(|e| e.metrics.peak_alpha_deg))?;
-    m.set_item(METRIC_NAMES[5], f(|e| e.metrics.time_above_stall_s))?;
-    m.set_item(METRIC_NAMES[6], f(|e| e.metrics.altitude_loss_m))?;
-    m.set_item(METRIC_NAMES[7], f(|e| e.metrics.peak_elevator_deg))?;
-    m.set_item(METRIC_NAMES[8], f(|e| e.metrics.time_at_elevator_limit_s))?;
-    m.set_item(
-        METRIC_NAMES[9],
-        scatter(py, n, 0i64, endings, |e| e.metrics.steps as i64),
-    )?;
-    m.set_item(METRIC_NAMES[10], f(|e| e.metrics.final_alpha_deg))?;
-    let mut final_obs = numpy::ndarray::Array2::<f32>::zeros((n, d));
-    for e in endings {
-        final_obs
-            .row_mut(e.index)
-            .iter_mut()
-            .zip(&e.final_observation[..d])
-            .for_each(|(o, v)| *o = *v);
+    put(10, f(|e| e.metrics.final_alpha_deg))?;
+    let final_obs = PyArray2::<f32>::zeros(py, [n, d], false);
+    {
+        // SAFETY: the array was made just above and nothing else holds it yet.
+        let rows = unsafe { final_obs.as_slice_mut() }.expect("a new array is contiguous");
+        for e in endings {
+            rows[e.index * d..(e.index + 1) * d].copy_from_slice(&e.final_observation[..d]);
+        }
     }
     let out = PyDict::new(py);
-    out.set_item("mask", scatter(py, n, false, endings, |_| true))?;
-    out.set_item("metrics", m)?;
-    out.set_item("final_obs", PyArray2::from_owned_array(py, final_obs))?;
-    out.set_item("episode_return", f(|e| e.episode_return))?;
+    out.set_item(pyo3::intern!(py, "mask"), &mask)?;
+    out.set_item(pyo3::intern!(py, "metrics"), m)?;
+    out.set_item(pyo3::intern!(py, "final_obs"), final_obs)?;
     out.set_item(
-        "episode_steps",
-        scatter(py, n, 0i64, endings, |e| e.steps as i64),
+        pyo3::intern!(py, "episode_return"),
+        scatter(py, n, endings, |e| e.episode_return),
+    )?;
+    out.set_item(
+        pyo3::intern!(py, "episode_steps"),
+        scatter(py, n, endings, |e| e.steps as i64),
     )?;
     Ok(out)
 }

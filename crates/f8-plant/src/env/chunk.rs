@@ -255,7 +255,7 @@ impl Chunk {
         /// Tallies one control interval of every sub-env still flying (those that stop
         /// flying in it get 0 in `flying`).
         pub fn tally_interval(&mut self, rules: &Rules, all: bool, first: bool, reward: &mut [f64])
-            = tally_interval_kernel, tally_interval_avx2;
+            = tally_interval_kernel, tally_interval_avx2, tally_interval_avx512;
     }
 
     #[inline(always)]
@@ -304,7 +304,7 @@ impl Chunk {
     avx2_dispatched! {
         /// Who flies this step (1 in `live` and `flying`); returns how many do not.
         pub fn start_step(&mut self, reward: &mut [f64]) -> usize
-            = start_step_kernel, start_step_avx2;
+            = start_step_kernel, start_step_avx2, start_step_avx512;
     }
 
     #[inline(always)]
@@ -327,7 +327,7 @@ impl Chunk {
     avx2_dispatched! {
         /// The step's outputs of every sub-env.
         pub fn finish_step(&mut self, rules: &Rules, all: bool, max_decisions: f64, out: &mut Out<'_>)
-            = finish_step_kernel, finish_step_avx2;
+            = finish_step_kernel, finish_step_avx2, finish_step_avx512;
     }
 
     #[inline(always)]
