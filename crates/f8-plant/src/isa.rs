@@ -1,33 +1,81 @@
-//! The instruction set the kernels run on: AVX-512 or AVX2 where the CPU has it, found
-//! at run time, so that one portable build is fast everywhere.
+//! The instruction set the kernels run on: AVX-512 (F, DQ and VL) or AVX2 where the
+//! CPU has it, found at run time, so that one portable build is fast everywhere.
 //!
 //! The wider builds only change the encoding (three-operand instructions, no register
 //! copies, masked tails) and the vector width, not the arithmetic: no FMA (a fused
-//! multiply-add rounds once where the portable code rounds twice), no reassociation.
-//! Every plant step is therefore bit for bit the same on every machine, whatever it
-//! has.
+//! multiply-add rounds once where the portable code rounds twice; the compiler fuses
+//! nothing it is not told to), no reassociation. Every plant step is therefore bit
+//! for bit the same on every machine, whatever it has; the tests run each set this
+//! CPU has ([`cap`]) against the others.
 
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-pub(crate) fn has_avx2() -> bool {
-    std::arch::is_x86_feature_detected!("avx2")
+use std::sync::atomic::{AtomicU8, Ordering};
+
+/// An instruction set, narrowest first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Isa {
+    Portable = 0,
+    Avx2 = 1,
+    Avx512 = 2,
 }
 
-/// AVX-512 with the 256-bit forms (VL) and 64-bit integer products (DQ) that the
-/// compiler uses once it has `avx512f`.
-#[cfg(target_arch = "x86_64")]
+/// The widest set the kernels may use ([`cap`]): all of them unless told otherwise.
+static CAP: AtomicU8 = AtomicU8::new(Isa::Avx512 as u8);
+
+/// Caps the instruction set of the dispatched kernels (for tests and benchmarks,
+/// which run each path on one CPU); returns the cap it replaces. Every path gives the
+/// same bits, so the cap changes only the speed.
+pub fn cap(isa: Isa) -> Isa {
+    match CAP.swap(isa as u8, Ordering::Relaxed) {
+        0 => Isa::Portable,
+        1 => Isa::Avx2,
+        _ => Isa::Avx512,
+    }
+}
+
+/// The instruction sets this CPU runs, narrowest first (whatever the cap).
+pub fn available() -> Vec<Isa> {
+    [Isa::Portable, Isa::Avx2, Isa::Avx512]
+        .into_iter()
+        .filter(|&isa| runs(isa))
+        .collect()
+}
+
+/// Whether this CPU runs `isa`.
 #[inline(always)]
-pub(crate) fn has_avx512() -> bool {
-    std::arch::is_x86_feature_detected!("avx512f")
-        && std::arch::is_x86_feature_detected!("avx512vl")
-        && std::arch::is_x86_feature_detected!("avx512dq")
+pub fn runs(isa: Isa) -> bool {
+    match isa {
+        Isa::Portable => true,
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+        // The 256-bit forms (VL) and 64-bit integer products (DQ) come with the
+        // 512-bit registers on every CPU that has them; the kernels use all three.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512dq")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        _ => false,
+    }
+}
+
+/// The widest set both the CPU and the cap allow.
+#[inline(always)]
+pub(crate) fn chosen() -> Isa {
+    let cap = CAP.load(Ordering::Relaxed);
+    [Isa::Avx512, Isa::Avx2]
+        .into_iter()
+        .find(|&isa| cap >= isa as u8 && runs(isa))
+        .unwrap_or(Isa::Portable)
 }
 
 /// Defines the method `$name`, which runs the `#[inline(always)]` method `$kernel`
-/// (same arguments) compiled for AVX2 (as `$avx2`) when the CPU has it, and as built
-/// otherwise; with a third name, compiled for AVX-512 (as `$avx512`) first where the
-/// CPU has that. A closure would not do: it is not inlined into the wider function,
-/// so its body would stay portable code.
+/// (same arguments) compiled for AVX-512 (as `$avx512`) or AVX2 (as `$avx2`), the
+/// widest that [`chosen`] allows, and as built otherwise. Without the third name
+/// the widest is AVX2 (kernels that gain nothing from 512-bit registers). A closure
+/// would not do: it is not inlined into the wider function, so its body would stay
+/// portable code.
 macro_rules! avx2_dispatched {
     (
         $(#[$attr:meta])*
@@ -51,11 +99,15 @@ macro_rules! avx2_dispatched {
     ) => {
         $(#[$attr])*
         pub fn $name(&$($m)? self $(, $arg: $ty)*) $(-> $ret)? {
-            $crate::isa::avx2_dispatched!(@wide [$($avx512)?] self ($($arg),*));
             #[cfg(target_arch = "x86_64")]
-            if $crate::isa::has_avx2() {
-                // SAFETY: the CPU has AVX2, as just checked.
-                return unsafe { self.$avx2($($arg),*) };
+            match $crate::isa::chosen() {
+                $crate::isa::Isa::Avx512 => {
+                    return $crate::isa::avx2_dispatched!(@wide [$($avx512)?] self $avx2
+                        ($($arg),*));
+                }
+                // SAFETY: the CPU has AVX2 (`chosen` checked).
+                $crate::isa::Isa::Avx2 => return unsafe { self.$avx2($($arg),*) },
+                $crate::isa::Isa::Portable => {}
             }
             self.$kernel($($arg),*)
         }
@@ -69,22 +121,30 @@ macro_rules! avx2_dispatched {
         $crate::isa::avx2_dispatched!(@wide_fn [$($avx512)?] [$($m)?] $kernel ($($arg: $ty),*)
             ($($ret)?));
     };
-    (@wide [] $self:ident ($($arg:ident),*)) => {};
-    (@wide [$avx512:ident] $self:ident ($($arg:ident),*)) => {
-        #[cfg(target_arch = "x86_64")]
-        if $crate::isa::has_avx512() {
-            // SAFETY: the CPU has these AVX-512 subsets, as just checked.
-            return unsafe { $self.$avx512($($arg),*) };
-        }
+    // The widest build there is: AVX-512's, else AVX2's (AVX-512F implies AVX2).
+    (@wide [] $self:ident $avx2:ident ($($arg:ident),*)) => {
+        // SAFETY: the CPU has AVX2 (`chosen` checked AVX-512F, which implies it).
+        unsafe { $self.$avx2($($arg),*) }
+    };
+    (@wide [$avx512:ident] $self:ident $avx2:ident ($($arg:ident),*)) => {
+        // SAFETY: the CPU has AVX-512F, DQ and VL (`chosen` checked).
+        unsafe { $self.$avx512($($arg),*) }
     };
     (@wide_fn [] [$($m:tt)?] $kernel:ident ($($arg:ident: $ty:ty),*) ($($ret:ty)?)) => {};
     (@wide_fn [$avx512:ident] [$($m:tt)?] $kernel:ident ($($arg:ident: $ty:ty),*)
         ($($ret:ty)?)) => {
         #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx512f,avx512vl,avx512dq")]
+        #[target_feature(enable = "avx512f,avx512dq,avx512vl")]
         fn $avx512(&$($m)? self $(, $arg: $ty)*) $(-> $ret)? {
             self.$kernel($($arg),*)
         }
     };
 }
 pub(crate) use avx2_dispatched;
+
+/// AVX2 where the CPU has it and the cap allows it (for the hand-written lanes).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(crate) fn has_avx2() -> bool {
+    chosen() >= Isa::Avx2
+}

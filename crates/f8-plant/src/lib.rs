@@ -12,7 +12,7 @@ pub mod cost;
 pub mod elevator;
 pub mod env;
 pub mod envelope;
-mod isa;
+pub mod isa;
 pub mod lqr;
 pub mod model;
 pub mod plant;
