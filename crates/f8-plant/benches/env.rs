@@ -23,9 +23,9 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::measurement::{Measurement, WallTime};
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{criterion_group, criterion_main, BenchmarkGroup, Criterion, Throughput};
 use f8_plant::env::{Autoreset, VectorEnv};
-use f8_plant::robust::gauss;
+use f8_plant::robust::{gauss, simd};
 use f8_plant::{EnvSpec, PlantState};
 
 #[path = "common/cpu_time.rs"]
@@ -63,32 +63,46 @@ fn step_cpu(c: &mut Criterion<ThreadCpuTime>) {
         ("F8StallFault-v0", 1024),
     ];
     step_cases(c, "vector_env_cpu", &cases);
+    // The Robust id with its lanes capped at each narrower instruction set this CPU
+    // runs (the same bits, `robust::simd`), against the case above in one binary.
+    let paths = simd::available();
+    for &isa in paths.iter().rev().skip(1) {
+        let before = simd::cap(isa);
+        let mut g = c.benchmark_group("vector_env_cpu");
+        step_case(&mut g, "F8StallRobust-v0", 1024, &format!("/{isa:?}"));
+        g.finish();
+        simd::cap(before);
+    }
 }
 
 fn step_cases<M: Measurement>(c: &mut Criterion<M>, group: &str, cases: &[(&str, usize)]) {
     let mut g = c.benchmark_group(group);
     for &(id, n) in cases {
-        let spec = EnvSpec::builtin(id).expect("a built-in id");
-        let mut v = vector_env(&spec, n);
-        let actions = vec![0.05; n];
-        g.throughput(Throughput::Elements(n as u64));
-        let name = if id == "F8Stall-v0" {
-            format!("step/{n}")
-        } else {
-            format!("step/{n}/{id}")
-        };
-        g.bench_function(name, |b| {
-            b.iter(|| {
-                let out = v.step(black_box(&actions)).expect("queues are deep");
-                for &i in &out.hungry {
-                    v.push_initial_states(i, &[PlantState::new(0.3, 0.0, 0.0, 0.0); 64])
-                        .expect("sub-env exists");
-                }
-                out
-            })
-        });
+        step_case(&mut g, id, n, "");
     }
     g.finish();
+}
+
+fn step_case<M: Measurement>(g: &mut BenchmarkGroup<'_, M>, id: &str, n: usize, suffix: &str) {
+    let spec = EnvSpec::builtin(id).expect("a built-in id");
+    let mut v = vector_env(&spec, n);
+    let actions = vec![0.05; n];
+    g.throughput(Throughput::Elements(n as u64));
+    let name = if id == "F8Stall-v0" {
+        format!("step/{n}{suffix}")
+    } else {
+        format!("step/{n}/{id}{suffix}")
+    };
+    g.bench_function(name, |b| {
+        b.iter(|| {
+            let out = v.step(black_box(&actions)).expect("queues are deep");
+            for &i in &out.hungry {
+                v.push_initial_states(i, &[PlantState::new(0.3, 0.0, 0.0, 0.0); 64])
+                    .expect("sub-env exists");
+            }
+            out
+        })
+    });
 }
 
 fn normals(c: &mut Criterion<ThreadCpuTime>) {
@@ -109,6 +123,14 @@ fn normals(c: &mut Criterion<ThreadCpuTime>) {
             x[0]
         })
     });
+    for isa in simd::available() {
+        g.bench_function(format!("fill_states/1024/{isa:?}"), |bench| {
+            bench.iter(|| {
+                gauss::fill_states_on(isa, black_box(&states), 0, &mut x, &mut y);
+                x[0]
+            })
+        });
+    }
     g.finish();
 }
 

@@ -1,8 +1,9 @@
 //! The per-interval random parts of many drawn plants, as structure-of-arrays: the
 //! Dryden filters' states, the faults' switching times and the sensors' last
 //! measurements of a chunk of sub-envs, advanced for all of them in one branch-free
-//! pass each (AVX2 where the CPU has it), their normals drawn by `gauss::fill_states`
-//! from each stream's SplitMix64 state, which a lane keeps and moves on by a stride.
+//! pass each (AVX-512 or AVX2 where the CPU has it, `super::simd`), their normals
+//! drawn by `gauss::fill_states` from each stream's SplitMix64 state, which a lane
+//! keeps and moves on by a stride.
 //!
 //! Each lane is the `World` of its sub-env, operation for operation: the same
 //! `Dryden::next`, the same `measured`, the same counter-addressed normals, so a
@@ -15,12 +16,12 @@
 //! ([`AirLanes::serves`]).
 
 use crate::batch::Batch;
-use crate::isa::avx2_dispatched;
 use crate::model::AIRSPEED_M_S;
 use crate::plant::PlantState;
 use crate::spec::FaultKind;
 
 use super::lanes::DrawnLanes;
+use super::simd::wide_dispatched;
 use super::{gauss, measured, wide, RobustRules, World};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -118,12 +119,12 @@ impl AirLanes {
         PlantState::new(m[0][j], m[1][j], m[2][j], state[3])
     }
 
-    avx2_dispatched! {
+    wide_dispatched! {
         /// `World::prepare` and `World::record` of every lane where `flying` is not
         /// 0: its gust and fault over the coming interval written into `lanes`, its
         /// filter advanced, one more interval counted.
         pub fn prepare(&mut self, rules: &RobustRules, flying: &[f64], lanes: &mut DrawnLanes)
-            = prepare_kernel, prepare_avx2;
+            = prepare_kernel, prepare_avx2, prepare_avx512;
     }
 
     #[inline(always)]
@@ -171,11 +172,11 @@ impl AirLanes {
         }
     }
 
-    avx2_dispatched! {
+    wide_dispatched! {
         /// `World::measure` of every lane where `stepped` is not 0: the state of
         /// `batch` (the sensors have no delay here) with its bias and fresh noise.
         pub fn measure(&mut self, rules: &RobustRules, stepped: &[f64], batch: &Batch)
-            = measure_kernel, measure_avx2;
+            = measure_kernel, measure_avx2, measure_avx512;
     }
 
     #[inline(always)]

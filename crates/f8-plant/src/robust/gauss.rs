@@ -1,7 +1,9 @@
 //! Normal draws addressed by a counter: the pair number `counter` of the stream
 //! `key` is a pure function of the two, computed without a branch, so that the draws
-//! of a thousand sub-envs for one interval are one vectorised loop (AVX2 where the CPU
-//! has it) and a sub-env's k-th pair is the single env's k-th pair, bit for bit.
+//! of a thousand sub-envs for one interval are one vectorised loop (AVX-512 or AVX2
+//! where the CPU has it; AVX-512DQ's 64-bit multiply serves SplitMix64, which AVX2
+//! builds from three 32-bit ones) and a sub-env's k-th pair is the single env's k-th
+//! pair, bit for bit.
 //!
 //! The bits are SplitMix64's output number `counter` from the state `key` (its state
 //! after n outputs is `key + n * GOLDEN`, so any output is reachable directly). The
@@ -15,6 +17,7 @@
 //! uniforms per normal and cannot run in lanes; glibc's `log` cannot either.
 
 use super::rng::GOLDEN;
+use super::simd::{self, Isa};
 
 /// SplitMix64's finaliser.
 #[inline(always)]
@@ -128,20 +131,44 @@ pub fn fill_states(states: &[u64], offset: u64, first: &mut [f32], second: &mut 
     }
 }
 
-/// `fill_states`, compiled for AVX2 when the CPU has it (the lanes call
-/// `fill_states` from their own AVX2-compiled passes).
+/// `fill_states`, compiled for the widest instruction set `simd` allows (the lanes
+/// call `fill_states` from their own wide-compiled passes).
 pub fn fill_states_dispatched(states: &[u64], offset: u64, first: &mut [f32], second: &mut [f32]) {
+    fill_states_on(simd::chosen(), states, offset, first, second)
+}
+
+/// `fill_states` compiled for `isa` (the portable build where the CPU lacks it).
+pub fn fill_states_on(
+    isa: Isa,
+    states: &[u64],
+    offset: u64,
+    first: &mut [f32],
+    second: &mut [f32],
+) {
     #[cfg(target_arch = "x86_64")]
-    if crate::isa::has_avx2() {
-        // SAFETY: the CPU has AVX2, as just checked.
-        return unsafe { fill_states_avx2(states, offset, first, second) };
+    {
+        if isa == Isa::Avx512 && simd::runs(Isa::Avx512) {
+            // SAFETY: the CPU has AVX-512F, DQ and VL, as just checked.
+            return unsafe { fill_states_avx512(states, offset, first, second) };
+        }
+        if isa == Isa::Avx2 && simd::runs(Isa::Avx2) {
+            // SAFETY: the CPU has AVX2, as just checked.
+            return unsafe { fill_states_avx2(states, offset, first, second) };
+        }
     }
+    let _ = isa;
     fill_states(states, offset, first, second)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn fill_states_avx2(states: &[u64], offset: u64, first: &mut [f32], second: &mut [f32]) {
+    fill_states(states, offset, first, second)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl")]
+fn fill_states_avx512(states: &[u64], offset: u64, first: &mut [f32], second: &mut [f32]) {
     fill_states(states, offset, first, second)
 }
 
@@ -208,8 +235,8 @@ mod tests {
     }
 
     /// The lanes' fill over states, at the state and one stride on, is the scalar
-    /// pair of the counter and of the next one, bit for bit (AVX2 where the CPU has
-    /// it, and portable).
+    /// pair of the counter and of the next one, bit for bit, on every instruction
+    /// set this CPU runs (AVX-512, AVX2, portable) and through the dispatch.
     #[test]
     fn the_fill_over_states_is_the_scalar_pair_bit_for_bit() {
         let n = 1031;
@@ -220,16 +247,23 @@ mod tests {
             .zip(&counters)
             .map(|(&k, &c)| state(k, c))
             .collect();
+        let paths = simd::available();
         for (step, offset) in [(0, 0), (1, STRIDE)] {
-            let (mut a, mut b) = (vec![9.0f32; n], vec![9.0f32; n]);
-            let (mut c, mut d) = (vec![9.0f32; n], vec![9.0f32; n]);
-            fill_states_dispatched(&states, offset, &mut a, &mut b);
-            fill_states(&states, offset, &mut c, &mut d);
-            for i in 0..n {
-                let [x, y] = pair(keys[i], counters[i] + step);
-                let want = (x.to_bits(), y.to_bits());
-                assert_eq!((a[i].to_bits(), b[i].to_bits()), want, "{i}");
-                assert_eq!((c[i].to_bits(), d[i].to_bits()), want, "{i}");
+            let want: Vec<(u32, u32)> = (0..n)
+                .map(|i| {
+                    let [x, y] = pair(keys[i], counters[i] + step);
+                    (x.to_bits(), y.to_bits())
+                })
+                .collect();
+            for isa in paths.iter().map(Some).chain([None]) {
+                let (mut a, mut b) = (vec![9.0f32; n], vec![9.0f32; n]);
+                match isa {
+                    Some(&isa) => fill_states_on(isa, &states, offset, &mut a, &mut b),
+                    None => fill_states_dispatched(&states, offset, &mut a, &mut b),
+                }
+                for i in 0..n {
+                    assert_eq!((a[i].to_bits(), b[i].to_bits()), want[i], "{isa:?} {i}");
+                }
             }
         }
     }

@@ -1,7 +1,7 @@
 //! Many drawn plants stepped in one pass: each one's coefficients, gust, elevator
 //! effectiveness and rate limit as structure-of-arrays beside the batch's state, so
-//! that the loop over plants vectorises as the nominal batch's does (AVX2 where the
-//! CPU has it). Per plant it is `Plant::step_disturbed`'s arithmetic, operation for
+//! that the loop over plants vectorises as the nominal batch's does (AVX-512 or
+//! AVX2 where the CPU has it, `super::simd`). Per plant it is `Plant::step_disturbed`'s arithmetic, operation for
 //! operation (the same `rk4::substep_with` on the same `Disturbed` dynamics), so a
 //! plant stepped here and one stepped alone agree bit for bit.
 //!
@@ -10,11 +10,11 @@
 
 use crate::batch::{Batch, BatchOutputs};
 use crate::elevator::Lag;
-use crate::isa::avx2_dispatched;
 use crate::model::{Coefficients, Model};
 use crate::plant::{by_kind, Plant};
 use crate::rk4::{substep_with, Disturbed};
 
+use super::simd::wide_dispatched;
 use super::Air;
 
 /// The number of coefficients of `Coefficients::named`.
@@ -63,11 +63,11 @@ impl DrawnLanes {
         self.rate_limit_rad_s[i] = air.rate_limit_rad_s;
     }
 
-    avx2_dispatched! {
+    wide_dispatched! {
         /// One control interval of every plant of `batch` (`batch.plant`'s kind) with
         /// its own command (rad) and air: `Plant::step_disturbed` on each.
         pub fn step(&self, batch: &mut Batch, commands_rad: &[f64], out: &mut BatchOutputs)
-            = step_kernel, step_avx2;
+            = step_kernel, step_avx2, step_avx512;
     }
 
     #[inline(always)]
@@ -220,9 +220,18 @@ mod tests {
     use crate::plant::PlantState;
 
     /// Each lane is bit for bit `Plant::step_disturbed` with its own coefficients,
-    /// gust, effectiveness and rate limit, for every kind of plant and substeps.
+    /// gust, effectiveness and rate limit, for every kind of plant and substeps, on
+    /// every instruction set this CPU runs.
     #[test]
     fn lanes_are_bit_for_bit_single_disturbed_plants() {
+        for isa in crate::robust::simd::available() {
+            let before = crate::robust::simd::cap(isa);
+            lanes_match_single_disturbed_plants();
+            crate::robust::simd::cap(before);
+        }
+    }
+
+    fn lanes_match_single_disturbed_plants() {
         for plant in crate::plant::test_plants() {
             let n = 37;
             let mut batch = Batch::new(plant, n);

@@ -8,7 +8,8 @@
 //! - [`dryden`]: the turbulence filter;
 //! - [`envelope`]: the recovery envelope over many drawn plants;
 //! - [`lanes`]: many drawn plants stepped in one vectorised pass;
-//! - `air`: their per-interval draws (gusts, faults, sensors) as lanes.
+//! - `air`: their per-interval draws (gusts, faults, sensors) as lanes;
+//! - [`simd`]: the instruction set the lanes run on (AVX-512, AVX2 or portable).
 //!
 //! One `World` steps one episode; the single env and each sub-env of the vector env
 //! hold their own. The single env's `World::interval` is `prepare` (the fault, the
@@ -25,6 +26,7 @@ pub mod envelope;
 pub mod gauss;
 pub mod lanes;
 pub mod rng;
+pub mod simd;
 
 use std::collections::VecDeque;
 

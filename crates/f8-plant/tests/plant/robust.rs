@@ -6,7 +6,7 @@
 
 use f8_plant::env::{Autoreset, Env};
 use f8_plant::robust::dryden::Dryden;
-use f8_plant::robust::gauss;
+use f8_plant::robust::{gauss, simd};
 use f8_plant::spec::{Drawn, Fault, FaultKind, Sensor, Turbulence, Uncertainty};
 use f8_plant::{EnvSpec, Model, PlantState};
 use proptest::prelude::*;
@@ -477,5 +477,47 @@ proptest! {
         };
         spec.validate().unwrap();
         vector_matches_singles_from_starts(&spec, autoreset, &seeds, &actions);
+    }
+}
+
+/// Sub-env i is bit for bit the single env seeded alike with the built-in Robust and
+/// Fault ids' tables, over enough sub-envs that the lanes' vector bodies run (not
+/// only their remainders), on every instruction set this CPU runs (`simd::cap`; the
+/// single env's draws are scalar).
+#[test]
+fn sub_env_i_is_the_single_env_on_every_instruction_set() {
+    let n = 67;
+    let starts: Vec<Vec<PlantState>> = (0..n)
+        .map(|i| {
+            (0..8)
+                .map(|k| state(10.0 + ((i * 7 + k * 3) % 30) as f64, 1.0, -2.0))
+                .collect()
+        })
+        .collect();
+    let seeds: Vec<Vec<u64>> = (0..n as u64)
+        .map(|i| (0..8).map(|k| i * 1000 + k).collect())
+        .collect();
+    let actions: Vec<Vec<f64>> = (0..45)
+        .map(|t| {
+            (0..n)
+                .map(|i| (0.37 * t as f64 + 1.3 * i as f64).sin())
+                .collect()
+        })
+        .collect();
+    for id in ["F8StallRobust-v0", "F8StallFault-v0"] {
+        let spec = EnvSpec::builtin(id).unwrap();
+        for isa in simd::available() {
+            let before = simd::cap(isa);
+            vector_matches_seeded_singles(
+                &spec,
+                n,
+                Some(20),
+                Autoreset::NextStep,
+                &starts,
+                &seeds,
+                &actions,
+            );
+            simd::cap(before);
+        }
     }
 }
