@@ -25,7 +25,8 @@ use std::time::Duration;
 use criterion::measurement::{Measurement, WallTime};
 use criterion::{criterion_group, criterion_main, BenchmarkGroup, Criterion, Throughput};
 use f8_plant::env::{Autoreset, VectorEnv};
-use f8_plant::robust::{gauss, simd};
+use f8_plant::isa;
+use f8_plant::robust::gauss;
 use f8_plant::{EnvSpec, PlantState};
 
 #[path = "common/cpu_time.rs"]
@@ -64,14 +65,14 @@ fn step_cpu(c: &mut Criterion<ThreadCpuTime>) {
     ];
     step_cases(c, "vector_env_cpu", &cases);
     // The Robust id with its lanes capped at each narrower instruction set this CPU
-    // runs (the same bits, `robust::simd`), against the case above in one binary.
-    let paths = simd::available();
+    // runs (the same bits, `f8_plant::isa`), against the case above in one binary.
+    let paths = isa::available();
     for &isa in paths.iter().rev().skip(1) {
-        let before = simd::cap(isa);
+        let before = isa::cap(isa);
         let mut g = c.benchmark_group("vector_env_cpu");
         step_case(&mut g, "F8StallRobust-v0", 1024, &format!("/{isa:?}"));
         g.finish();
-        simd::cap(before);
+        isa::cap(before);
     }
 }
 
@@ -123,7 +124,7 @@ fn normals(c: &mut Criterion<ThreadCpuTime>) {
             x[0]
         })
     });
-    for isa in simd::available() {
+    for isa in isa::available() {
         g.bench_function(format!("fill_states/1024/{isa:?}"), |bench| {
             bench.iter(|| {
                 gauss::fill_states_on(isa, black_box(&states), 0, &mut x, &mut y);

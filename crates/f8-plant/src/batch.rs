@@ -2,7 +2,7 @@
 //! that the loop over plants vectorises.
 
 use crate::elevator::Elevator;
-use crate::isa::avx2_dispatched;
+use crate::isa::dispatched;
 use crate::model::Model;
 use crate::plant::{by_kind, Plant, PlantState};
 use crate::rk4::substep;
@@ -60,12 +60,12 @@ impl Batch {
         self.elevator[i] = s[3];
     }
 
-    avx2_dispatched! {
+    dispatched! {
         /// Step every plant over one control interval with its own command (rad).
         pub fn step(&mut self, commands_rad: &[f64]) = step_plain, step_plain_avx2, step_plain_avx512;
     }
 
-    avx2_dispatched! {
+    dispatched! {
         /// As `step`, also integrating each plant's cost and altitude change.
         pub fn step_with_quadratures(&mut self, commands_rad: &[f64], out: &mut BatchOutputs)
             = step_quad, step_quad_avx2, step_quad_avx512;

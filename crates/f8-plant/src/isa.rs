@@ -76,13 +76,13 @@ pub(crate) fn chosen() -> Isa {
 /// the widest is AVX2 (kernels that gain nothing from 512-bit registers). A closure
 /// would not do: it is not inlined into the wider function, so its body would stay
 /// portable code.
-macro_rules! avx2_dispatched {
+macro_rules! dispatched {
     (
         $(#[$attr:meta])*
         pub fn $name:ident(&mut self $(, $arg:ident: $ty:ty)*) $(-> $ret:ty)?
             = $kernel:ident, $avx2:ident $(, $avx512:ident)?;
     ) => {
-        $crate::isa::avx2_dispatched!(@emit [mut] $(#[$attr])* $name ($($arg: $ty),*)
+        $crate::isa::dispatched!(@emit [mut] $(#[$attr])* $name ($($arg: $ty),*)
             ($($ret)?) $kernel $avx2 [$($avx512)?]);
     };
     (
@@ -90,7 +90,7 @@ macro_rules! avx2_dispatched {
         pub fn $name:ident(&self $(, $arg:ident: $ty:ty)*) $(-> $ret:ty)?
             = $kernel:ident, $avx2:ident $(, $avx512:ident)?;
     ) => {
-        $crate::isa::avx2_dispatched!(@emit [] $(#[$attr])* $name ($($arg: $ty),*)
+        $crate::isa::dispatched!(@emit [] $(#[$attr])* $name ($($arg: $ty),*)
             ($($ret)?) $kernel $avx2 [$($avx512)?]);
     };
     (
@@ -102,7 +102,7 @@ macro_rules! avx2_dispatched {
             #[cfg(target_arch = "x86_64")]
             match $crate::isa::chosen() {
                 $crate::isa::Isa::Avx512 => {
-                    return $crate::isa::avx2_dispatched!(@wide [$($avx512)?] self $avx2
+                    return $crate::isa::dispatched!(@wide [$($avx512)?] self $avx2
                         ($($arg),*));
                 }
                 // SAFETY: the CPU has AVX2 (`chosen` checked).
@@ -118,7 +118,7 @@ macro_rules! avx2_dispatched {
             self.$kernel($($arg),*)
         }
 
-        $crate::isa::avx2_dispatched!(@wide_fn [$($avx512)?] [$($m)?] $kernel ($($arg: $ty),*)
+        $crate::isa::dispatched!(@wide_fn [$($avx512)?] [$($m)?] $kernel ($($arg: $ty),*)
             ($($ret)?));
     };
     // The widest build there is: AVX-512's, else AVX2's (AVX-512F implies AVX2).
@@ -140,11 +140,4 @@ macro_rules! avx2_dispatched {
         }
     };
 }
-pub(crate) use avx2_dispatched;
-
-/// AVX2 where the CPU has it and the cap allows it (for the hand-written lanes).
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-pub(crate) fn has_avx2() -> bool {
-    chosen() >= Isa::Avx2
-}
+pub(crate) use dispatched;

@@ -9,7 +9,7 @@
 use nalgebra::{Matrix3, Matrix4, SMatrix, Vector3, Vector4};
 
 use crate::elevator::{Elevator, Lag};
-use crate::isa::avx2_dispatched;
+use crate::isa::dispatched;
 use crate::model::{Coefficients, Model};
 use crate::rk4::{self, Disturbed, Dynamics, Z};
 
@@ -208,13 +208,13 @@ impl Plant {
         }
     }
 
-    avx2_dispatched! {
+    dispatched! {
         /// The next state only: the fast path.
         pub fn next_state(&self, state: &PlantState, command_rad: f64) -> PlantState
             = next_state_kernel, next_state_avx2;
     }
 
-    avx2_dispatched! {
+    dispatched! {
         /// The next state with the cost and altitude change over the interval,
         /// integrated by the same RK4 as the state.
         pub fn step(&self, state: &PlantState, command_rad: f64) -> StepOutput

@@ -8,11 +8,10 @@ use crate::batch::{Batch, BatchOutputs};
 use crate::env::rules::{flat, Autoreset, Rules};
 use crate::env::tally::{one_if, Tallies, Tally};
 use crate::env::vector::Ending;
-use crate::isa::avx2_dispatched;
+use crate::isa::dispatched;
 use crate::plant::PlantState;
 use crate::robust::air::AirLanes;
 use crate::robust::lanes::DrawnLanes;
-use crate::robust::simd;
 use crate::robust::World;
 
 /// What a chunk steps with: actions (a fraction of the limit, converted by the chunk's
@@ -252,7 +251,7 @@ impl Chunk {
         self.queues[j].clear();
     }
 
-    avx2_dispatched! {
+    dispatched! {
         /// Tallies one control interval of every sub-env still flying (those that stop
         /// flying in it get 0 in `flying`).
         pub fn tally_interval(&mut self, rules: &Rules, all: bool, first: bool, reward: &mut [f64])
@@ -302,7 +301,7 @@ impl Chunk {
         }
     }
 
-    avx2_dispatched! {
+    dispatched! {
         /// Who flies this step (1 in `live` and `flying`); returns how many do not.
         pub fn start_step(&mut self, reward: &mut [f64]) -> usize
             = start_step_kernel, start_step_avx2, start_step_avx512;
@@ -325,7 +324,7 @@ impl Chunk {
         idle
     }
 
-    avx2_dispatched! {
+    dispatched! {
         /// The step's outputs of every sub-env.
         pub fn finish_step(&mut self, rules: &Rules, all: bool, max_decisions: f64, out: &mut Out<'_>)
             = finish_step_kernel, finish_step_avx2, finish_step_avx512;
@@ -577,7 +576,7 @@ fn observe_measured<const D: usize, const ALL: bool>(
     }
 }
 
-/// `observe_measured` compiled for the widest instruction set `robust::simd` allows
+/// `observe_measured` compiled for the widest instruction set `crate::isa` allows
 /// (as the robust lanes' passes; the rest of the step's outputs stay AVX2).
 #[inline(always)]
 fn observe_measured_dispatched<const D: usize, const ALL: bool>(
@@ -588,7 +587,7 @@ fn observe_measured_dispatched<const D: usize, const ALL: bool>(
     obs: &mut [f32],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if simd::chosen() == simd::Isa::Avx512 {
+    if crate::isa::chosen() == crate::isa::Isa::Avx512 {
         #[target_feature(enable = "avx512f,avx512dq,avx512vl")]
         fn wide<const D: usize, const ALL: bool>(
             rules: &Rules,

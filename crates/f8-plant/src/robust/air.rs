@@ -1,7 +1,7 @@
 //! The per-interval random parts of many drawn plants, as structure-of-arrays: the
 //! Dryden filters' states, the faults' switching times and the sensors' last
 //! measurements of a chunk of sub-envs, advanced for all of them in one branch-free
-//! pass each (AVX-512 or AVX2 where the CPU has it, `super::simd`), their normals
+//! pass each (AVX-512 or AVX2 where the CPU has it, `crate::isa`), their normals
 //! drawn by `gauss::fill_states` from each stream's SplitMix64 state, which a lane
 //! keeps and moves on by a stride.
 //!
@@ -21,8 +21,8 @@ use crate::plant::PlantState;
 use crate::spec::FaultKind;
 
 use super::lanes::DrawnLanes;
-use super::simd::wide_dispatched;
 use super::{gauss, measured, wide, RobustRules, World};
+use crate::isa::dispatched;
 
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct AirLanes {
@@ -119,7 +119,7 @@ impl AirLanes {
         PlantState::new(m[0][j], m[1][j], m[2][j], state[3])
     }
 
-    wide_dispatched! {
+    dispatched! {
         /// `World::prepare` and `World::record` of every lane where `flying` is not
         /// 0: its gust and fault over the coming interval written into `lanes`, its
         /// filter advanced, one more interval counted.
@@ -172,7 +172,7 @@ impl AirLanes {
         }
     }
 
-    wide_dispatched! {
+    dispatched! {
         /// `World::measure` of every lane where `stepped` is not 0: the state of
         /// `batch` (the sensors have no delay here) with its bias and fresh noise.
         pub fn measure(&mut self, rules: &RobustRules, stepped: &[f64], batch: &Batch)

@@ -17,7 +17,7 @@
 //! uniforms per normal and cannot run in lanes; glibc's `log` cannot either.
 
 use super::rng::GOLDEN;
-use super::simd::{self, Isa};
+use crate::isa::{self, Isa};
 
 /// SplitMix64's finaliser.
 #[inline(always)]
@@ -131,10 +131,10 @@ pub fn fill_states(states: &[u64], offset: u64, first: &mut [f32], second: &mut 
     }
 }
 
-/// `fill_states`, compiled for the widest instruction set `simd` allows (the lanes
+/// `fill_states`, compiled for the widest instruction set `crate::isa` allows (the lanes
 /// call `fill_states` from their own wide-compiled passes).
 pub fn fill_states_dispatched(states: &[u64], offset: u64, first: &mut [f32], second: &mut [f32]) {
-    fill_states_on(simd::chosen(), states, offset, first, second)
+    fill_states_on(isa::chosen(), states, offset, first, second)
 }
 
 /// `fill_states` compiled for `isa` (the portable build where the CPU lacks it).
@@ -147,11 +147,11 @@ pub fn fill_states_on(
 ) {
     #[cfg(target_arch = "x86_64")]
     {
-        if isa == Isa::Avx512 && simd::runs(Isa::Avx512) {
+        if isa == Isa::Avx512 && isa::runs(Isa::Avx512) {
             // SAFETY: the CPU has AVX-512F, DQ and VL, as just checked.
             return unsafe { fill_states_avx512(states, offset, first, second) };
         }
-        if isa == Isa::Avx2 && simd::runs(Isa::Avx2) {
+        if isa == Isa::Avx2 && isa::runs(Isa::Avx2) {
             // SAFETY: the CPU has AVX2, as just checked.
             return unsafe { fill_states_avx2(states, offset, first, second) };
         }
@@ -247,7 +247,7 @@ mod tests {
             .zip(&counters)
             .map(|(&k, &c)| state(k, c))
             .collect();
-        let paths = simd::available();
+        let paths = isa::available();
         for (step, offset) in [(0, 0), (1, STRIDE)] {
             let want: Vec<(u32, u32)> = (0..n)
                 .map(|i| {

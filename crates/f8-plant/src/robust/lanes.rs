@@ -1,7 +1,7 @@
 //! Many drawn plants stepped in one pass: each one's coefficients, gust, elevator
 //! effectiveness and rate limit as structure-of-arrays beside the batch's state, so
 //! that the loop over plants vectorises as the nominal batch's does (AVX-512 or
-//! AVX2 where the CPU has it, `super::simd`). Per plant it is `Plant::step_disturbed`'s arithmetic, operation for
+//! AVX2 where the CPU has it, `crate::isa`). Per plant it is `Plant::step_disturbed`'s arithmetic, operation for
 //! operation (the same `rk4::substep_with` on the same `Disturbed` dynamics), so a
 //! plant stepped here and one stepped alone agree bit for bit.
 //!
@@ -14,8 +14,8 @@ use crate::model::{Coefficients, Model};
 use crate::plant::{by_kind, Plant};
 use crate::rk4::{substep_with, Disturbed};
 
-use super::simd::wide_dispatched;
 use super::Air;
+use crate::isa::dispatched;
 
 /// The number of coefficients of `Coefficients::named`.
 const COEFFICIENTS: usize = 17;
@@ -63,7 +63,7 @@ impl DrawnLanes {
         self.rate_limit_rad_s[i] = air.rate_limit_rad_s;
     }
 
-    wide_dispatched! {
+    dispatched! {
         /// One control interval of every plant of `batch` (`batch.plant`'s kind) with
         /// its own command (rad) and air: `Plant::step_disturbed` on each.
         pub fn step(&self, batch: &mut Batch, commands_rad: &[f64], out: &mut BatchOutputs)
@@ -224,10 +224,10 @@ mod tests {
     /// every instruction set this CPU runs.
     #[test]
     fn lanes_are_bit_for_bit_single_disturbed_plants() {
-        for isa in crate::robust::simd::available() {
-            let before = crate::robust::simd::cap(isa);
+        for isa in crate::isa::available() {
+            let before = crate::isa::cap(isa);
             lanes_match_single_disturbed_plants();
-            crate::robust::simd::cap(before);
+            crate::isa::cap(before);
         }
     }
 

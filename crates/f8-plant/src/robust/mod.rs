@@ -9,7 +9,6 @@
 //! - [`envelope`]: the recovery envelope over many drawn plants;
 //! - [`lanes`]: many drawn plants stepped in one vectorised pass;
 //! - `air`: their per-interval draws (gusts, faults, sensors) as lanes;
-//! - [`simd`]: the instruction set the lanes run on (AVX-512, AVX2 or portable).
 //!
 //! One `World` steps one episode; the single env and each sub-env of the vector env
 //! hold their own. The single env's `World::interval` is `prepare` (the fault, the
@@ -26,7 +25,6 @@ pub mod envelope;
 pub mod gauss;
 pub mod lanes;
 pub mod rng;
-pub mod simd;
 
 use std::collections::VecDeque;
 

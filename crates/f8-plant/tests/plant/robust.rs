@@ -5,8 +5,9 @@
 //! env bit for bit the single env seeded alike.
 
 use f8_plant::env::{Autoreset, Env};
+use f8_plant::isa;
 use f8_plant::robust::dryden::Dryden;
-use f8_plant::robust::{gauss, simd};
+use f8_plant::robust::gauss;
 use f8_plant::spec::{Drawn, Fault, FaultKind, Sensor, Turbulence, Uncertainty};
 use f8_plant::{EnvSpec, Model, PlantState};
 use proptest::prelude::*;
@@ -480,10 +481,11 @@ proptest! {
     }
 }
 
-/// Sub-env i is bit for bit the single env seeded alike with the built-in Robust and
-/// Fault ids' tables, over enough sub-envs that the lanes' vector bodies run (not
-/// only their remainders), on every instruction set this CPU runs (`simd::cap`; the
-/// single env's draws are scalar).
+/// Sub-env i is bit for bit the single env seeded alike, on the built-in ids (the
+/// nominal kernels and the Robust and Fault ids' tables), over enough sub-envs that
+/// the lanes' vector bodies run (not only their remainders), on every instruction set
+/// this CPU runs (`isa::cap`; the single env's plant step and draws are at most AVX2
+/// and scalar).
 #[test]
 fn sub_env_i_is_the_single_env_on_every_instruction_set() {
     let n = 67;
@@ -504,10 +506,16 @@ fn sub_env_i_is_the_single_env_on_every_instruction_set() {
                 .collect()
         })
         .collect();
-    for id in ["F8StallRobust-v0", "F8StallFault-v0"] {
+    for id in [
+        "F8StallRobust-v0",
+        "F8StallFault-v0",
+        "F8Stall-v0",
+        "F8StallFull-v0",
+        "F8StallLag-v0",
+    ] {
         let spec = EnvSpec::builtin(id).unwrap();
-        for isa in simd::available() {
-            let before = simd::cap(isa);
+        for isa in isa::available() {
+            let before = isa::cap(isa);
             vector_matches_seeded_singles(
                 &spec,
                 n,
@@ -517,7 +525,7 @@ fn sub_env_i_is_the_single_env_on_every_instruction_set() {
                 &seeds,
                 &actions,
             );
-            simd::cap(before);
+            isa::cap(before);
         }
     }
 }
