@@ -167,8 +167,11 @@ impl AirLanes {
                 rate_limit[j] = if failed { rate[j] } else { base_rate_rad_s };
             }
         }
-        for (k, &f) in self.intervals_f64[..n].iter_mut().zip(flying) {
-            *k += if f != 0.0 { 1.0 } else { 0.0 };
+        // The count serves only the fault's time.
+        if rules.fault.is_some() {
+            for (k, &f) in self.intervals_f64[..n].iter_mut().zip(flying) {
+                *k += if f != 0.0 { 1.0 } else { 0.0 };
+            }
         }
     }
 
@@ -191,21 +194,21 @@ impl AirLanes {
         let draws = &mut self.sensor_state[..n];
         gauss::fill_states(draws, 0, a, b);
         gauss::fill_states(draws, gauss::STRIDE, c, spare);
-        let states = [&batch.alpha[..n], &batch.theta[..n], &batch.pitch_rate[..n]];
-        for (i, noise) in [&a[..n], &b[..n], &c[..n]].into_iter().enumerate() {
-            let (bias, std) = (spec.bias_deg[i], spec.noise_std_deg[i]);
-            let (x, m) = (states[i], &mut self.measured[i][..n]);
-            for j in 0..n {
-                let v = measured(x[j], bias, std, noise[j] as f64);
-                m[j] = if stepped[j] != 0.0 { v } else { m[j] };
-            }
-        }
-        for (k, &s) in draws.iter_mut().zip(stepped) {
-            *k = k.wrapping_add(if s != 0.0 {
-                gauss::STRIDE.wrapping_mul(2)
-            } else {
-                0
-            });
+        let (x0, x1, x2) = (&batch.alpha[..n], &batch.theta[..n], &batch.pitch_rate[..n]);
+        let (n0, n1, n2) = (&a[..n], &b[..n], &c[..n]);
+        let [m0, m1, m2] = &mut self.measured;
+        let (m0, m1, m2) = (&mut m0[..n], &mut m1[..n], &mut m2[..n]);
+        let (bias, std) = (spec.bias_deg, spec.noise_std_deg);
+        // One pass for the three channels and the streams' advance.
+        for j in 0..n {
+            let on = stepped[j] != 0.0;
+            let v0 = measured(x0[j], bias[0], std[0], n0[j] as f64);
+            let v1 = measured(x1[j], bias[1], std[1], n1[j] as f64);
+            let v2 = measured(x2[j], bias[2], std[2], n2[j] as f64);
+            m0[j] = if on { v0 } else { m0[j] };
+            m1[j] = if on { v1 } else { m1[j] };
+            m2[j] = if on { v2 } else { m2[j] };
+            draws[j] = draws[j].wrapping_add(if on { gauss::STRIDE.wrapping_mul(2) } else { 0 });
         }
     }
 }
