@@ -23,6 +23,10 @@ pub(crate) struct Fixed<const N: usize, const H1: usize, const H2: usize, const 
     offset: [f64; M],
     /// The prepared linear term (less the slope at trim when flat), row-major.
     linear: [[f64; N]; M],
+    /// `w1` and `w2` by columns: a column's entries for every unit of the layer, as the
+    /// lanes over the units take them.
+    w1_cols: [[f64; H1]; N],
+    w2_cols: [[f64; H2]; H1],
 }
 
 fn rows<const R: usize, const C: usize>(w: &[f64]) -> [[f64; C]; R] {
@@ -37,19 +41,23 @@ impl<const N: usize, const H1: usize, const H2: usize, const M: usize> Fixed<N, 
     fn new(net: &Network, offset: &[f64], linear: &[f64]) -> Self {
         debug_assert_eq!(net.sizes, [N, H1, H2, M]);
         let w = &net.weights;
-        let (w1, b1) = (0, H1 * N);
-        let w2 = b1 + H1;
-        let b2 = w2 + H2 * H1;
-        let w3 = b2 + H2;
-        let b3 = w3 + M * H2;
+        let (w1_at, b1_at) = (0, H1 * N);
+        let w2_at = b1_at + H1;
+        let b2_at = w2_at + H2 * H1;
+        let w3_at = b2_at + H2;
+        let b3_at = w3_at + M * H2;
+        let w1: [[f64; N]; H1] = rows(&w[w1_at..b1_at]);
+        let w2: [[f64; H1]; H2] = rows(&w[w2_at..b2_at]);
         Fixed {
             input_scale: array(&net.input_scale),
-            w1: rows(&w[w1..b1]),
-            b1: array(&w[b1..w2]),
-            w2: rows(&w[w2..b2]),
-            b2: array(&w[b2..w3]),
-            w3: rows(&w[w3..b3]),
-            b3: array(&w[b3..]),
+            w1_cols: std::array::from_fn(|c| std::array::from_fn(|i| w1[i][c])),
+            w2_cols: std::array::from_fn(|i| std::array::from_fn(|j| w2[j][i])),
+            w1,
+            b1: array(&w[b1_at..w2_at]),
+            w2,
+            b2: array(&w[b2_at..w3_at]),
+            w3: rows(&w[w3_at..b3_at]),
+            b3: array(&w[b3_at..]),
             output_scale: array(&net.output_scale),
             offset: array(offset),
             linear: rows(linear),
@@ -133,67 +141,124 @@ impl<const N: usize, const H1: usize, const H2: usize, const M: usize> Fixed<N, 
     }
 }
 
-/// The action networks' command for four states at once, in AVX2 lanes
-/// ([`crate::lanes`]): each lane the scalar [`Fixed::forward`]'s bits (the same
-/// operations in the same order, and the C library's `tanh`).
+/// The action network's command for `G` groups of `WIDTH` states in lanes of one
+/// register width (`crate::lanes::ymm` or `zmm`), each group's lanes interleaved with
+/// the others' so that their dependency chains (two `tanh` layers) overlap; each lane
+/// the scalar [`Fixed::forward`]'s bits (the same operations in the same order, and
+/// the C library's `tanh`).
 #[cfg(target_arch = "x86_64")]
-impl<const N: usize, const H1: usize, const H2: usize> Fixed<N, H1, H2, 1> {
-    /// `G` groups of four rows, each group's lanes interleaved with the others' so that
-    /// their dependency chains (two `tanh` layers) overlap.
-    // The index loops walk the weights and the lanes' arrays together.
-    #[allow(clippy::needless_range_loop)]
-    #[target_feature(enable = "avx2,fma")]
-    fn forward_lanes<const G: usize>(&self, x: &[[[f64; 4]; 4]; G]) -> [[f64; 4]; G] {
-        use crate::lanes::{splat, tanh};
-        use core::arch::x86_64::*;
-        #[inline]
-        #[target_feature(enable = "avx2,fma")]
-        fn dot<const G: usize>(w: &[f64], v: &[[__m256d; G]]) -> [__m256d; G] {
-            // `net::dot`: the products summed in order from -0.0 (f64's `Sum`).
-            let mut acc = [splat(-0.0); G];
-            for (w, v) in w.iter().zip(v) {
+macro_rules! forward_lanes {
+    ($name:ident, $width:ident, $features:literal) => {
+        // The index loops walk the weights and the lanes' arrays together.
+        #[allow(clippy::needless_range_loop)]
+        #[target_feature(enable = $features)]
+        fn $name<const G: usize>(
+            &self,
+            x: &[[[f64; 4]; crate::lanes::$width::WIDTH]; G],
+        ) -> [[f64; crate::lanes::$width::WIDTH]; G] {
+            use crate::lanes::$width::{add, div, load, mul, splat, store, sub, tanh, V, WIDTH};
+            #[inline]
+            #[target_feature(enable = $features)]
+            fn dot<const G: usize>(w: &[f64], v: &[[V; G]]) -> [V; G] {
+                // `net::dot`: the products summed in order from -0.0 (f64's `Sum`).
+                let mut acc = [splat(-0.0); G];
+                for (w, v) in w.iter().zip(v) {
+                    for g in 0..G {
+                        acc[g] = add(acc[g], mul(splat(*w), v[g]));
+                    }
+                }
+                acc
+            }
+            let zero = [splat(0.0); G];
+            let mut xs = [zero; N];
+            let mut z0 = [zero; N];
+            for c in 0..N {
                 for g in 0..G {
-                    acc[g] = _mm256_add_pd(acc[g], _mm256_mul_pd(splat(*w), v[g]));
+                    let column: [f64; WIDTH] = std::array::from_fn(|l| x[g][l][c]);
+                    xs[c][g] = load(&column);
+                    z0[c][g] = div(xs[c][g], splat(self.input_scale[c]));
                 }
             }
-            acc
-        }
-        let zero = [_mm256_setzero_pd(); G];
-        let mut xs = [zero; N];
-        let mut z0 = [zero; N];
-        for c in 0..N {
-            for g in 0..G {
-                let r = &x[g];
-                xs[c][g] = _mm256_set_pd(r[3][c], r[2][c], r[1][c], r[0][c]);
-                z0[c][g] = _mm256_div_pd(xs[c][g], splat(self.input_scale[c]));
+            let mut h1 = [zero; H1];
+            for i in 0..H1 {
+                let d = dot(&self.w1[i], &z0);
+                for g in 0..G {
+                    h1[i][g] = tanh(add(splat(self.b1[i]), d[g]));
+                }
             }
-        }
-        let mut h1 = [zero; H1];
-        for i in 0..H1 {
-            let d = dot(&self.w1[i], &z0);
-            for g in 0..G {
-                h1[i][g] = tanh(_mm256_add_pd(splat(self.b1[i]), d[g]));
+            let mut h2 = [zero; H2];
+            for j in 0..H2 {
+                let d = dot(&self.w2[j], &h1);
+                for g in 0..G {
+                    h2[j][g] = tanh(add(splat(self.b2[j]), d[g]));
+                }
             }
+            let (d3, dl) = (dot(&self.w3[0], &h2), dot(&self.linear[0], &xs));
+            std::array::from_fn(|g| {
+                let y = mul(splat(self.output_scale[0]), add(splat(self.b3[0]), d3[g]));
+                store(add(y, sub(dl[g], splat(self.offset[0]))))
+            })
         }
-        let mut h2 = [zero; H2];
-        for j in 0..H2 {
-            let d = dot(&self.w2[j], &h1);
-            for g in 0..G {
-                h2[j][g] = tanh(_mm256_add_pd(splat(self.b2[j]), d[g]));
+    };
+}
+
+/// The action networks' commands for many states at once, in lanes ([`crate::lanes`]).
+#[cfg(target_arch = "x86_64")]
+impl<const N: usize, const H1: usize, const H2: usize> Fixed<N, H1, H2, 1> {
+    forward_lanes!(forward_lanes, ymm, "avx2,fma");
+    forward_lanes!(forward_lanes_x8, zmm, "avx512f,avx512dq");
+}
+
+/// The command for one state with a layer's four units in the four lanes of an AVX2
+/// register (`crate::lanes::ymm`, or `ymm_vl` with AVX-512VL's masks): one vector
+/// `tanh` a layer where the scalar code makes four calls, each unit's dot product
+/// summed in the scalar code's order, so [`Fixed::forward`]'s bits. Why: in flight the
+/// command waits for its two layers' `tanh` one after the other, and four scalar calls
+/// of a layer take longer than one in lanes.
+#[cfg(target_arch = "x86_64")]
+macro_rules! forward_across_units {
+    ($name:ident, $lanes:ident, $features:literal) => {
+        #[target_feature(enable = $features)]
+        fn $name(&self, x: &[f64; N]) -> [f64; 1] {
+            use crate::lanes::$lanes::{add, lanes_of, load, mul, splat, store, tanh};
+            let z0: [f64; N] = std::array::from_fn(|c| x[c] / self.input_scale[c]);
+            // Lane i sums unit i's products over the inputs in order (`dot`, whose
+            // first sum, -0.0 + p, is p itself).
+            let mut d = mul(load(&self.w1_cols[0]), splat(z0[0]));
+            for c in 1..N {
+                d = add(d, mul(load(&self.w1_cols[c]), splat(z0[c])));
             }
+            let h1 = lanes_of(tanh(add(load(&self.b1), d)));
+            let mut d = mul(load(&self.w2_cols[0]), h1[0]);
+            for i in 1..4 {
+                d = add(d, mul(load(&self.w2_cols[i]), h1[i]));
+            }
+            let h2 = tanh(add(load(&self.b2), d));
+            // `output`, with the products of w3 in lanes.
+            let p = store(mul(load(&self.w3[0]), h2));
+            let y = self.output_scale[0] * (self.b3[0] + (((p[0] + p[1]) + p[2]) + p[3]));
+            [y + (dot(&self.linear[0], x) - self.offset[0])]
         }
-        let (d3, dl) = (dot(&self.w3[0], &h2), dot(&self.linear[0], &xs));
-        let mut out = [[0.0; 4]; G];
-        for g in 0..G {
-            let y = _mm256_mul_pd(
-                splat(self.output_scale[0]),
-                _mm256_add_pd(splat(self.b3[0]), d3[g]),
-            );
-            let y = _mm256_add_pd(y, _mm256_sub_pd(dl[g], splat(self.offset[0])));
-            // SAFETY: `out[g]` holds four f64.
-            unsafe { _mm256_storeu_pd(out[g].as_mut_ptr(), y) };
+    };
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<const N: usize> Fixed<N, 4, 4, 1> {
+    forward_across_units!(forward_across_units, ymm, "avx2,fma");
+    forward_across_units!(forward_across_units_vl, ymm_vl, "avx512f,avx512dq,avx512vl");
+
+    /// The command across the units in the lanes this CPU takes, if any.
+    #[inline]
+    fn forward_in_lanes(&self, x: &[f64; N]) -> Option<[f64; 1]> {
+        if crate::lanes::available_x8() {
+            // SAFETY: `available_x8` has checked AVX-512F, DQ and VL.
+            Some(unsafe { self.forward_across_units_vl(x) })
+        } else if crate::lanes::available() {
+            // SAFETY: `available` has checked AVX2 and FMA.
+            Some(unsafe { self.forward_across_units(x) })
+        } else {
+            None
         }
-        out
     }
 }
 
@@ -251,8 +316,44 @@ impl Kernel {
         None
     }
 
+    /// [`Kernel::action_lanes`] for eight inputs a group in AVX-512 lanes, where this
+    /// CPU takes them ([`crate::lanes::available_x8`]).
+    #[inline]
+    pub(crate) fn action_lanes_x8<const G: usize>(
+        &self,
+        x: &[[[f64; 4]; 8]; G],
+    ) -> Option<[[f64; 8]; G]> {
+        #[cfg(target_arch = "x86_64")]
+        if crate::lanes::available_x8() {
+            // SAFETY: `available_x8` has checked AVX-512F and DQ.
+            return match self {
+                Kernel::Action3(k) => Some(unsafe { k.forward_lanes_x8(x) }),
+                Kernel::Action4(k) => Some(unsafe { k.forward_lanes_x8(x) }),
+                _ => None,
+            };
+        }
+        let _ = x;
+        None
+    }
+
+    /// An action network's command with each layer's units in lanes where this CPU
+    /// takes them, else (and for the critics) the scalar code; the same bits.
     #[inline]
     pub(crate) fn forward_into(&self, x: &[f64], y: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(u) = match self {
+            Kernel::Action3(k) => k.forward_in_lanes(&array(x)),
+            Kernel::Action4(k) => k.forward_in_lanes(&array(x)),
+            _ => None,
+        } {
+            return y.copy_from_slice(&u);
+        }
+        each!(self, k => k.forward_into(x, y))
+    }
+
+    /// [`Kernel::forward_into`] by the scalar code alone (the reference of the tests).
+    #[cfg(test)]
+    pub(crate) fn forward_scalar_into(&self, x: &[f64], y: &mut [f64]) {
         each!(self, k => k.forward_into(x, y))
     }
 
@@ -311,14 +412,23 @@ mod tests {
         }
     }
 
-    /// The action kernels' lanes give each state the scalar forward's bits, on random
-    /// networks of every origin, at trim, small, stall-region and saturating states.
+    /// The action kernels' lanes (four states in AVX2, eight in AVX-512, and one state
+    /// with a layer's units across the lanes) give each state the scalar forward's
+    /// bits, on random networks of every origin, at trim, small, stall-region and
+    /// saturating states.
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn action_lanes_give_the_scalar_bits() {
         if !crate::lanes::available() {
             return; // no lanes on this CPU: the callers take the scalar code
         }
+        let wide = crate::lanes::available_x8();
+        assert_eq!(
+            wide,
+            is_x86_feature_detected!("avx512f")
+                && is_x86_feature_detected!("avx512dq")
+                && is_x86_feature_detected!("avx512vl")
+        );
         let mut rng = ChaCha8Rng::seed_from_u64(12);
         for sizes in [[3, 4, 4, 1], [4, 4, 4, 1]] {
             for origin in [Origin::Free, Origin::Zero, Origin::Flat] {
@@ -331,15 +441,47 @@ mod tests {
                 net.linear = (0..n).map(|_| rng.random_range(-3.0..3.0)).collect();
                 let fast = net.prepare();
                 let kernel = fast.kernel.as_ref().unwrap();
+                let scalar = |row: &[f64; 4]| {
+                    let mut y = [0.0];
+                    kernel.forward_scalar_into(&row[..n], &mut y);
+                    y[0]
+                };
                 for i in 0..20_000 {
-                    let rows: [[f64; 4]; 4] = std::array::from_fn(|r| {
+                    let rows: [[f64; 4]; 8] = std::array::from_fn(|r| {
                         let spread = [0.0, 1e-6, 0.3, 1.0, 30.0][(i + r) % 5];
                         std::array::from_fn(|_| spread * rng.random_range(-1.0..1.0))
                     });
-                    let lanes = kernel.action_lanes(&[rows]).unwrap()[0];
-                    for (row, y) in rows.iter().zip(lanes) {
-                        let want = fast.forward(&row[..n])[0];
+                    let four = [[rows[0], rows[1], rows[2], rows[3]]];
+                    let lanes = kernel.action_lanes(&four).unwrap()[0];
+                    for (row, y) in four[0].iter().zip(lanes) {
+                        let want = scalar(row);
                         assert_eq!(y.to_bits(), want.to_bits(), "{sizes:?} {origin:?} {row:?}");
+                    }
+                    for row in &rows {
+                        let mut y = [f64::NAN];
+                        kernel.forward_into(&row[..n], &mut y);
+                        // And the AVX2 lanes across the units where AVX-512's serve.
+                        // SAFETY: `available` has checked AVX2 and FMA.
+                        let avx2 = match kernel {
+                            Kernel::Action3(k) => unsafe { k.forward_across_units(&array(row)) },
+                            Kernel::Action4(k) => unsafe { k.forward_across_units(&array(row)) },
+                            _ => unreachable!(),
+                        };
+                        let want = scalar(row);
+                        for got in [y[0], avx2[0]] {
+                            assert_eq!(
+                                got.to_bits(),
+                                want.to_bits(),
+                                "{sizes:?} {origin:?} {row:?}"
+                            );
+                        }
+                    }
+                    if wide {
+                        let lanes = kernel.action_lanes_x8(&[rows]).unwrap()[0];
+                        for (row, y) in rows.iter().zip(lanes) {
+                            let want = scalar(row);
+                            assert_eq!(y.to_bits(), want.to_bits(), "{sizes:?} {origin:?} {row:?}");
+                        }
                     }
                 }
             }

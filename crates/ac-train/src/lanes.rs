@@ -1,17 +1,22 @@
-//! Four commands at once: the action network of the paper's sizes for four plant states
-//! in AVX2 lanes, each lane bit for bit the scalar command.
+//! `tanh` in lanes, each lane the C library's `tanh` bit for bit: four values in an
+//! AVX2 register ([`ymm`]) or eight in an AVX-512 one ([`zmm`]), for the action
+//! network's commands (`crate::fixed`).
 //!
 //! Why: an envelope scan, a region map or a robust score flies thousands of flights in
 //! lockstep, and there the scalar command is bound by the throughput of libm's `tanh`
-//! (eight calls a command). In lanes the dot products are the scalar code's, operation
-//! for operation, and `tanh` is the C library's own arithmetic (fdlibm's algorithm as
-//! glibc 2.36 evaluates it, with the products its FMA build of `expm1` fuses), every
-//! branch computed and the lane's own selected, so nothing changes but the time.
+//! (eight calls a command); a single command in flight waits for its hidden layers'
+//! `tanh` one layer after the other, and one vector `tanh` over a layer's units takes
+//! about the time of one call. The lanes' `tanh` is the C library's own arithmetic
+//! (fdlibm's algorithm as glibc 2.36 evaluates it, with the products its FMA build of
+//! `expm1` fuses), every branch computed and the lane's own selected, so nothing
+//! changes but the time. The arithmetic is written once ([`tanh_in_lanes`]) over each
+//! register width's operations, so the two widths cannot differ.
 //!
-//! Used only on a CPU with FMA and AVX2 (where glibc takes that FMA build itself) and
-//! where the lanes' `tanh` gives the platform's bits at probes over every branch
-//! ([`available`]); the scalar code serves everywhere else. Pinned against the scalar
-//! command (libm's `tanh`) by the tests here and by the callers' tests.
+//! Used only on a CPU with FMA and AVX2 (where glibc takes that FMA build itself), and
+//! AVX-512F and DQ for the wide lanes, and where the lanes' `tanh` gives the platform's
+//! bits at probes over every branch ([`available`], [`available_x8`]); the scalar code
+//! serves everywhere else. Pinned against the scalar command (libm's `tanh`) by the
+//! tests here and by the callers' tests.
 
 use core::arch::x86_64::*;
 
@@ -32,9 +37,9 @@ const NEAR_BELOW: f64 = f64::from_bits(0x3ff0_a2b2_0000_0000);
 const TINY_BELOW: f64 = f64::from_bits(0x3c80_0000_0000_0000); // 2^-55
 const SATURATED_FROM: f64 = 22.0;
 
-/// Whether the lanes serve here: the CPU has AVX2 and FMA (where glibc takes its FMA
-/// build of `expm1`), and the lanes' `tanh` gives the platform's `f64::tanh` bits at
-/// probes over every branch (checked once), so that a batch of commands is the
+/// Whether the AVX2 lanes serve here: the CPU has AVX2 and FMA (where glibc takes its
+/// FMA build of `expm1`), and the lanes' `tanh` gives the platform's `f64::tanh` bits
+/// at probes over every branch (checked once), so that a batch of commands is the
 /// commands one by one on any libm; elsewhere the scalar code serves.
 pub(crate) fn available() -> bool {
     static AVAILABLE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
@@ -42,165 +47,315 @@ pub(crate) fn available() -> bool {
         std::arch::is_x86_feature_detected!("fma")
             && std::arch::is_x86_feature_detected!("avx2")
             // SAFETY: the features were just checked.
-            && unsafe { agrees_with_libm() }
+            && probes_agree(|x| unsafe { ymm::tanh_x4(x) })
     })
 }
 
-/// The lanes' `tanh` against `f64::tanh` at 4096 probes: -25 to 25 evenly (every
+/// Whether the AVX-512 lanes ([`zmm`], [`ymm_vl`]) serve here: [`available`], the CPU
+/// has AVX-512F, DQ and VL, and their `tanh` passes the same probes.
+pub(crate) fn available_x8() -> bool {
+    static AVAILABLE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *AVAILABLE.get_or_init(|| {
+        available()
+            && std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            // SAFETY: the features were just checked.
+            && probes_agree(|x| unsafe { zmm::tanh_x8(x) })
+            && probes_agree(|x| unsafe { ymm_vl::tanh_x4(x) })
+    })
+}
+
+/// A lanes' `tanh` against `f64::tanh` at 4096 probes: -25 to 25 evenly (every
 /// reduction branch of `expm1`), and magnitudes 1e-20 to 30 log-evenly of both signs.
-#[target_feature(enable = "avx2,fma")]
-fn agrees_with_libm() -> bool {
-    (0..1024).all(|i| {
-        let f = f64::from(i) / 1023.0;
-        let m = 10f64.powf(-20.0 + 21.5 * f);
-        let x = [-25.0 + 50.0 * f, m, -m, 0.37 * m];
-        tanh_x4(x)
+fn probes_agree<const W: usize>(tanh: impl Fn([f64; W]) -> [f64; W]) -> bool {
+    let probes: Vec<f64> = (0..1024)
+        .flat_map(|i| {
+            let f = f64::from(i) / 1023.0;
+            let m = 10f64.powf(-20.0 + 21.5 * f);
+            [-25.0 + 50.0 * f, m, -m, 0.37 * m]
+        })
+        .collect();
+    probes.chunks_exact(W).all(|x| {
+        let x: [f64; W] = std::array::from_fn(|i| x[i]);
+        tanh(x)
             .iter()
             .zip(x)
             .all(|(y, x)| y.to_bits() == x.tanh().to_bits())
     })
 }
 
-/// `tanh` of four values in lanes.
-#[target_feature(enable = "avx2,fma")]
-pub(crate) fn tanh_x4(x: [f64; 4]) -> [f64; 4] {
-    let mut out = [0.0; 4];
-    // SAFETY: `x` and `out` hold four f64 each.
-    unsafe { _mm256_storeu_pd(out.as_mut_ptr(), tanh(_mm256_loadu_pd(x.as_ptr()))) };
-    out
+/// fdlibm's `tanh` (glibc 2.36, FMA build of `expm1`) over the operations of one
+/// register width: `V` the register, `M` a comparison's mask, and the operations
+/// below, each the one instruction of its name. Expanded in [`ymm`] and [`zmm`].
+///
+/// A single command waits for these, one layer after the other, so the values are
+/// formed in the order that shortens the chain from `x` (the reduction from `|x|`
+/// beside the argument of `expm1`, `0.5 r` beside `r`, fdlibm's early returns from `x`
+/// alone, the branches' selections as their values come); every value is the one
+/// fdlibm computes, by the same operations on the same operands or on exact halves or
+/// negations of them.
+macro_rules! tanh_in_lanes {
+    ($features:literal) => {
+        /// `e^a - 1` for the arguments `tanh` passes, `a = s 2|x|` (`|x|` in `abs`,
+        /// `s` -1 in the lanes where `flip` is -0.0, else 1): `a` in `(-2, -2^-54]` or
+        /// `[2, 44)`, so `k` is 0, -1, -2, -3 or 3 to 63 (fdlibm's branches for `k` = 1
+        /// and 2 never occur).
+        #[inline]
+        #[target_feature(enable = $features)]
+        fn expm1_of_twice(abs: V, flip: V) -> V {
+            let twice = mul(splat(2.0), abs);
+            let a = xor(twice, flip);
+            // The reduction a = k ln 2 + r: k = 0 below 0.5 ln 2, +-1 below 1.5 ln 2,
+            // else rounded (fdlibm's `(int)(invln2 * a +- 0.5)`, a truncation, which
+            // is s trunc(2 invln2 |x| + 0.5): the same product, rounded symmetrically).
+            let k_rounded = round_to_zero(add(mul(splat(2.0 * INV_LN2), abs), splat(0.5)));
+            let near = lt(twice, splat(NEAR_BELOW));
+            let reduce = ge(twice, splat(REDUCE_FROM));
+            let k = keep(reduce, xor(select(near, splat(1.0), k_rounded), flip));
+            // hi = a - k ln2_hi (exact for these k; a itself at k = 0), lo = k ln2_lo,
+            // and hfx = 0.5 r from their exact halves (a / 2 = s |x|).
+            let hi = fnmadd(k, splat(LN2_HI), a);
+            let lo = mul(k, splat(LN2_LO));
+            let r = sub(hi, lo);
+            let c = sub(sub(hi, r), lo);
+            let hfx = sub(
+                fnmadd(k, splat(0.5 * LN2_HI), xor(abs, flip)),
+                mul(k, splat(0.5 * LN2_LO)),
+            );
+            let hxs = mul(r, hfx);
+            let h2 = mul(hxs, hxs);
+            let h4 = mul(h2, h2);
+            let r1 = fmadd(
+                h4,
+                fmadd(hxs, splat(Q5), splat(Q4)),
+                fmadd(
+                    h2,
+                    fmadd(hxs, splat(Q3), splat(Q2)),
+                    fmadd(hxs, splat(Q1), splat(1.0)),
+                ),
+            );
+            let t = fnmadd(r1, hfx, splat(3.0));
+            let e = mul(hxs, div(sub(r1, t), fnmadd(r, t, splat(6.0))));
+            let one = splat(1.0);
+            // k = 0: x - (x e - hxs).
+            let y_zero = sub(r, fmsub(r, e, hxs));
+            let e = sub(fmsub(r, sub(e, c), c), hxs);
+            // k = -1: 0.5 (x - e) - 0.5.
+            let y_minus_one = fmadd(splat(0.5), sub(r, e), splat(-0.5));
+            let scale = pow2(k);
+            let inv_scale = pow2(sub(splat(0.0), k));
+            let e_minus_r = sub(e, r);
+            // k <= -2 or k > 56: (1 - (e - x)) 2^k - 1.
+            let y_far = sub(mul(sub(one, e_minus_r), scale), one);
+            // 2 <= k < 20: ((1 - 2^-k) - (e - x)) 2^k.
+            let y_mid = mul(sub(sub(one, inv_scale), e_minus_r), scale);
+            // 20 <= k <= 56: ((x - (e + 2^-k)) + 1) 2^k.
+            let y_high = mul(add(sub(r, add(e, inv_scale)), one), scale);
+            let far = either(le(k, splat(-2.0)), gt(k, splat(56.0)));
+            let mid = lt(k, splat(20.0));
+            let (k_zero, k_minus_one) = (eq(k, splat(0.0)), eq(k, splat(-1.0)));
+            let y_small = select(k_zero, y_zero, y_minus_one);
+            let y = select(far, y_far, select(mid, y_mid, y_high));
+            select(either(k_zero, k_minus_one), y_small, y)
+        }
+
+        /// `tanh` in every lane, each the C library's `tanh` bit for bit.
+        #[inline]
+        #[target_feature(enable = $features)]
+        pub(crate) fn tanh(x: V) -> V {
+            let sign = splat(-0.0);
+            let abs = abs(x);
+            let x_sign = and(sign, x);
+            let one = splat(1.0);
+            let two = splat(2.0);
+            // |x| >= 1: 1 - 2 / (expm1(2|x|) + 2); below: -t / (t + 2), t = expm1(-2|x|).
+            let large = ge(abs, one);
+            let t = expm1_of_twice(abs, select(large, splat(0.0), sign));
+            let q = div(select(large, two, xor(t, sign)), add(t, two));
+            let z = xor(select(large, sub(one, q), q), x_sign);
+            // Where fdlibm returns early, known from x alone: +-1 from 22 on (fdlibm's
+            // 1 - tiny, signed), below 2^-55 x (1 + x), zero x itself, infinities +-1,
+            // NaN NaN (fdlibm's 1/x +- 1 there, without its division).
+            let saturated = ge(abs, splat(SATURATED_FROM));
+            let tiny = lt(abs, splat(TINY_BELOW));
+            let zero = eq(x, splat(0.0));
+            let not_finite = not_lt(abs, splat(f64::INFINITY));
+            let early = select(tiny, mul(x, add(one, x)), or(one, x_sign));
+            let early = select(either(zero, unordered(x, x)), x, early);
+            select(
+                either(either(saturated, tiny), either(zero, not_finite)),
+                early,
+                z,
+            )
+        }
+    };
 }
 
-#[inline]
-#[target_feature(enable = "avx2,fma")]
-pub(crate) fn splat(v: f64) -> __m256d {
-    _mm256_set1_pd(v)
+/// One operation of a register width, as a function of its name.
+macro_rules! ops {
+    ($features:literal, $($name:ident($($a:ident: $t:ty),*) -> $r:ty = $body:expr;)*) => {
+        $(
+            #[inline]
+            #[target_feature(enable = $features)]
+            pub(crate) fn $name($($a: $t),*) -> $r {
+                $body
+            }
+        )*
+    };
 }
 
-#[inline]
-#[target_feature(enable = "avx2,fma")]
-fn select(mask: __m256d, then: __m256d, otherwise: __m256d) -> __m256d {
-    _mm256_blendv_pd(otherwise, then, mask)
+/// Four lanes in an AVX2 register; a comparison's mask is a register of all-ones or
+/// zero lanes.
+pub(crate) mod ymm {
+    use super::*;
+
+    pub(crate) type V = __m256d;
+    type M = __m256d;
+    pub(crate) const WIDTH: usize = 4;
+
+    ops! {"avx2,fma",
+        splat(v: f64) -> V = _mm256_set1_pd(v);
+        add(a: V, b: V) -> V = _mm256_add_pd(a, b);
+        sub(a: V, b: V) -> V = _mm256_sub_pd(a, b);
+        mul(a: V, b: V) -> V = _mm256_mul_pd(a, b);
+        div(a: V, b: V) -> V = _mm256_div_pd(a, b);
+        fmadd(a: V, b: V, c: V) -> V = _mm256_fmadd_pd(a, b, c);
+        fnmadd(a: V, b: V, c: V) -> V = _mm256_fnmadd_pd(a, b, c);
+        fmsub(a: V, b: V, c: V) -> V = _mm256_fmsub_pd(a, b, c);
+        and(a: V, b: V) -> V = _mm256_and_pd(a, b);
+        or(a: V, b: V) -> V = _mm256_or_pd(a, b);
+        xor(a: V, b: V) -> V = _mm256_xor_pd(a, b);
+        abs(a: V) -> V = _mm256_andnot_pd(splat(-0.0), a);
+        lt(a: V, b: V) -> M = _mm256_cmp_pd::<_CMP_LT_OQ>(a, b);
+        le(a: V, b: V) -> M = _mm256_cmp_pd::<_CMP_LE_OQ>(a, b);
+        gt(a: V, b: V) -> M = _mm256_cmp_pd::<_CMP_GT_OQ>(a, b);
+        ge(a: V, b: V) -> M = _mm256_cmp_pd::<_CMP_GE_OQ>(a, b);
+        eq(a: V, b: V) -> M = _mm256_cmp_pd::<_CMP_EQ_OQ>(a, b);
+        not_lt(a: V, b: V) -> M = _mm256_cmp_pd::<_CMP_NLT_UQ>(a, b);
+        unordered(a: V, b: V) -> M = _mm256_cmp_pd::<_CMP_UNORD_Q>(a, b);
+        either(a: M, b: M) -> M = _mm256_or_pd(a, b);
+        select(mask: M, then: V, otherwise: V) -> V = _mm256_blendv_pd(otherwise, then, mask);
+        keep(mask: M, v: V) -> V = _mm256_and_pd(mask, v);
+        round_to_zero(a: V) -> V =
+            _mm256_round_pd::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(a);
+        // `2^k` for integer-valued `k` in the normal range.
+        pow2(k: V) -> V = {
+            let k64 = _mm256_cvtepi32_epi64(_mm256_cvtpd_epi32(k));
+            _mm256_castsi256_pd(_mm256_slli_epi64::<52>(_mm256_add_epi64(
+                k64,
+                _mm256_set1_epi64x(1023),
+            )))
+        };
+        load(v: &[f64; WIDTH]) -> V = {
+            // SAFETY: `v` holds four f64.
+            unsafe { _mm256_loadu_pd(v.as_ptr()) }
+        };
+        store(v: V) -> [f64; WIDTH] = {
+            let mut out = [0.0; WIDTH];
+            // SAFETY: `out` holds four f64.
+            unsafe { _mm256_storeu_pd(out.as_mut_ptr(), v) };
+            out
+        };
+        // Every lane of `v` across a register each.
+        lanes_of(v: V) -> [V; WIDTH] = [
+            _mm256_permute4x64_pd::<0x00>(v),
+            _mm256_permute4x64_pd::<0x55>(v),
+            _mm256_permute4x64_pd::<0xaa>(v),
+            _mm256_permute4x64_pd::<0xff>(v),
+        ];
+        tanh_x4(x: [f64; WIDTH]) -> [f64; WIDTH] = store(tanh(load(&x)));
+    }
+
+    tanh_in_lanes!("avx2,fma");
 }
 
-/// `2^k` for integer-valued `k` in the normal range.
-#[inline]
-#[target_feature(enable = "avx2,fma")]
-fn pow2(k: __m256d) -> __m256d {
-    let k64 = _mm256_cvtepi32_epi64(_mm256_cvtpd_epi32(k));
-    _mm256_castsi256_pd(_mm256_slli_epi64::<52>(_mm256_add_epi64(
-        k64,
-        _mm256_set1_epi64x(1023),
-    )))
+/// Four lanes in an AVX2 register with AVX-512VL's comparisons into mask registers and
+/// masked blends (one cycle each, where `ymm`'s blend takes two): for the single
+/// command, which waits for every operation.
+pub(crate) mod ymm_vl {
+    use super::*;
+
+    pub(crate) use super::ymm::{
+        abs, add, and, div, fmadd, fmsub, fnmadd, lanes_of, load, mul, or, pow2, splat, store, sub,
+        xor, V, WIDTH,
+    };
+    type M = __mmask8;
+
+    ops! {"avx512f,avx512dq,avx512vl",
+        lt(a: V, b: V) -> M = _mm256_cmp_pd_mask::<_CMP_LT_OQ>(a, b);
+        le(a: V, b: V) -> M = _mm256_cmp_pd_mask::<_CMP_LE_OQ>(a, b);
+        gt(a: V, b: V) -> M = _mm256_cmp_pd_mask::<_CMP_GT_OQ>(a, b);
+        ge(a: V, b: V) -> M = _mm256_cmp_pd_mask::<_CMP_GE_OQ>(a, b);
+        eq(a: V, b: V) -> M = _mm256_cmp_pd_mask::<_CMP_EQ_OQ>(a, b);
+        not_lt(a: V, b: V) -> M = _mm256_cmp_pd_mask::<_CMP_NLT_UQ>(a, b);
+        unordered(a: V, b: V) -> M = _mm256_cmp_pd_mask::<_CMP_UNORD_Q>(a, b);
+        either(a: M, b: M) -> M = a | b;
+        select(mask: M, then: V, otherwise: V) -> V = _mm256_mask_blend_pd(mask, otherwise, then);
+        keep(mask: M, v: V) -> V = _mm256_maskz_mov_pd(mask, v);
+        round_to_zero(a: V) -> V =
+            _mm256_roundscale_pd::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(a);
+        tanh_x4(x: [f64; WIDTH]) -> [f64; WIDTH] = store(tanh(load(&x)));
+    }
+
+    tanh_in_lanes!("avx512f,avx512dq,avx512vl");
 }
 
-/// `e^a - 1` for the arguments `tanh` passes: `a` in `(-2, -2^-54]` or `[2, 44)`, so
-/// `k` is 0, -1, -2, -3 or 3 to 63 (fdlibm's branches for `k` = 1 and 2 never occur).
-#[inline]
-#[target_feature(enable = "avx2,fma")]
-fn expm1(a: __m256d) -> __m256d {
-    let sign = splat(-0.0);
-    let abs = _mm256_andnot_pd(sign, a);
-    let negative = _mm256_cmp_pd::<_CMP_LT_OQ>(a, splat(0.0));
-    // The reduction a = k ln 2 + r: k = 0 below 0.5 ln 2, +-1 below 1.5 ln 2, else
-    // rounded (fdlibm's `(int)(invln2 * x +- 0.5)`, a truncation).
-    let half = select(negative, splat(-0.5), splat(0.5));
-    let k_rounded = _mm256_round_pd::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(_mm256_add_pd(
-        _mm256_mul_pd(splat(INV_LN2), a),
-        half,
-    ));
-    let k_near = select(negative, splat(-1.0), splat(1.0));
-    let near = _mm256_cmp_pd::<_CMP_LT_OQ>(abs, splat(NEAR_BELOW));
-    let reduce = _mm256_cmp_pd::<_CMP_GE_OQ>(abs, splat(REDUCE_FROM));
-    let k = _mm256_and_pd(reduce, select(near, k_near, k_rounded));
-    // hi = a - k ln2_hi (exact for these k; a itself at k = 0), lo = k ln2_lo.
-    let hi = _mm256_fnmadd_pd(k, splat(LN2_HI), a);
-    let lo = _mm256_mul_pd(k, splat(LN2_LO));
-    let r = _mm256_sub_pd(hi, lo);
-    let c = _mm256_sub_pd(_mm256_sub_pd(hi, r), lo);
-    let hfx = _mm256_mul_pd(splat(0.5), r);
-    let hxs = _mm256_mul_pd(r, hfx);
-    let h2 = _mm256_mul_pd(hxs, hxs);
-    let h4 = _mm256_mul_pd(h2, h2);
-    let r1 = _mm256_fmadd_pd(
-        h4,
-        _mm256_fmadd_pd(hxs, splat(Q5), splat(Q4)),
-        _mm256_fmadd_pd(
-            h2,
-            _mm256_fmadd_pd(hxs, splat(Q3), splat(Q2)),
-            _mm256_fmadd_pd(hxs, splat(Q1), splat(1.0)),
-        ),
-    );
-    let t = _mm256_fnmadd_pd(r1, hfx, splat(3.0));
-    let e = _mm256_mul_pd(
-        hxs,
-        _mm256_div_pd(_mm256_sub_pd(r1, t), _mm256_fnmadd_pd(r, t, splat(6.0))),
-    );
-    let one = splat(1.0);
-    // k = 0: x - (x e - hxs).
-    let y_zero = _mm256_sub_pd(r, _mm256_fmsub_pd(r, e, hxs));
-    let e = _mm256_sub_pd(_mm256_fmsub_pd(r, _mm256_sub_pd(e, c), c), hxs);
-    // k = -1: 0.5 (x - e) - 0.5.
-    let y_minus_one = _mm256_fmadd_pd(splat(0.5), _mm256_sub_pd(r, e), splat(-0.5));
-    let scale = pow2(k);
-    let inv_scale = pow2(_mm256_sub_pd(splat(0.0), k));
-    let e_minus_r = _mm256_sub_pd(e, r);
-    // k <= -2 or k > 56: (1 - (e - x)) 2^k - 1.
-    let y_far = _mm256_sub_pd(_mm256_mul_pd(_mm256_sub_pd(one, e_minus_r), scale), one);
-    // 2 <= k < 20: ((1 - 2^-k) - (e - x)) 2^k.
-    let y_mid = _mm256_mul_pd(
-        _mm256_sub_pd(_mm256_sub_pd(one, inv_scale), e_minus_r),
-        scale,
-    );
-    // 20 <= k <= 56: ((x - (e + 2^-k)) + 1) 2^k.
-    let y_high = _mm256_mul_pd(
-        _mm256_add_pd(_mm256_sub_pd(r, _mm256_add_pd(e, inv_scale)), one),
-        scale,
-    );
-    let far = _mm256_or_pd(
-        _mm256_cmp_pd::<_CMP_LE_OQ>(k, splat(-2.0)),
-        _mm256_cmp_pd::<_CMP_GT_OQ>(k, splat(56.0)),
-    );
-    let mid = _mm256_cmp_pd::<_CMP_LT_OQ>(k, splat(20.0));
-    let mut y = select(mid, y_mid, y_high);
-    y = select(far, y_far, y);
-    y = select(_mm256_cmp_pd::<_CMP_EQ_OQ>(k, splat(-1.0)), y_minus_one, y);
-    select(_mm256_cmp_pd::<_CMP_EQ_OQ>(k, splat(0.0)), y_zero, y)
-}
+/// Eight lanes in an AVX-512 register; a comparison's mask is a mask register.
+pub(crate) mod zmm {
+    use super::*;
 
-/// `tanh` of four values, each lane the C library's `tanh` bit for bit.
-#[inline]
-#[target_feature(enable = "avx2,fma")]
-pub(crate) fn tanh(x: __m256d) -> __m256d {
-    let sign = splat(-0.0);
-    let abs = _mm256_andnot_pd(sign, x);
-    let x_sign = _mm256_and_pd(sign, x);
-    let one = splat(1.0);
-    let two = splat(2.0);
-    // |x| >= 1: 1 - 2 / (expm1(2|x|) + 2); below: -t / (t + 2), t = expm1(-2|x|).
-    let large = _mm256_cmp_pd::<_CMP_GE_OQ>(abs, one);
-    let twice = _mm256_mul_pd(two, abs);
-    let t = expm1(select(large, twice, _mm256_xor_pd(twice, sign)));
-    let q = _mm256_div_pd(
-        select(large, two, _mm256_xor_pd(t, sign)),
-        _mm256_add_pd(t, two),
-    );
-    let z = select(large, _mm256_sub_pd(one, q), q);
-    // 1 from 22 on (fdlibm's 1 - tiny), then the sign of x.
-    let z = select(
-        _mm256_cmp_pd::<_CMP_GE_OQ>(abs, splat(SATURATED_FROM)),
-        one,
-        z,
-    );
-    let mut y = _mm256_xor_pd(z, x_sign);
-    // Below 2^-55: x (1 + x); zero: x itself; infinities: +-1; NaN: NaN.
-    let tiny = _mm256_cmp_pd::<_CMP_LT_OQ>(abs, splat(TINY_BELOW));
-    y = select(tiny, _mm256_mul_pd(x, _mm256_add_pd(one, x)), y);
-    y = select(_mm256_cmp_pd::<_CMP_EQ_OQ>(x, splat(0.0)), x, y);
-    // (fdlibm's 1/x +- 1 there, without its division: +-1 at +-inf, NaN at NaN.)
-    let not_finite = _mm256_cmp_pd::<_CMP_NLT_UQ>(abs, splat(f64::INFINITY));
-    let nan = _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x);
-    let special = select(nan, x, _mm256_or_pd(one, x_sign));
-    select(not_finite, special, y)
+    pub(crate) type V = __m512d;
+    type M = __mmask8;
+    pub(crate) const WIDTH: usize = 8;
+
+    ops! {"avx512f,avx512dq",
+        splat(v: f64) -> V = _mm512_set1_pd(v);
+        add(a: V, b: V) -> V = _mm512_add_pd(a, b);
+        sub(a: V, b: V) -> V = _mm512_sub_pd(a, b);
+        mul(a: V, b: V) -> V = _mm512_mul_pd(a, b);
+        div(a: V, b: V) -> V = _mm512_div_pd(a, b);
+        fmadd(a: V, b: V, c: V) -> V = _mm512_fmadd_pd(a, b, c);
+        fnmadd(a: V, b: V, c: V) -> V = _mm512_fnmadd_pd(a, b, c);
+        fmsub(a: V, b: V, c: V) -> V = _mm512_fmsub_pd(a, b, c);
+        and(a: V, b: V) -> V = _mm512_and_pd(a, b);
+        or(a: V, b: V) -> V = _mm512_or_pd(a, b);
+        xor(a: V, b: V) -> V = _mm512_xor_pd(a, b);
+        abs(a: V) -> V = _mm512_andnot_pd(splat(-0.0), a);
+        lt(a: V, b: V) -> M = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(a, b);
+        le(a: V, b: V) -> M = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(a, b);
+        gt(a: V, b: V) -> M = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(a, b);
+        ge(a: V, b: V) -> M = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(a, b);
+        eq(a: V, b: V) -> M = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(a, b);
+        not_lt(a: V, b: V) -> M = _mm512_cmp_pd_mask::<_CMP_NLT_UQ>(a, b);
+        unordered(a: V, b: V) -> M = _mm512_cmp_pd_mask::<_CMP_UNORD_Q>(a, b);
+        either(a: M, b: M) -> M = a | b;
+        select(mask: M, then: V, otherwise: V) -> V = _mm512_mask_blend_pd(mask, otherwise, then);
+        keep(mask: M, v: V) -> V = _mm512_maskz_mov_pd(mask, v);
+        round_to_zero(a: V) -> V =
+            _mm512_roundscale_pd::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(a);
+        // `2^k` for integer-valued `k` in the normal range.
+        pow2(k: V) -> V = {
+            let k64 = _mm512_cvtepi32_epi64(_mm512_cvtpd_epi32(k));
+            _mm512_castsi512_pd(_mm512_slli_epi64::<52>(_mm512_add_epi64(
+                k64,
+                _mm512_set1_epi64(1023),
+            )))
+        };
+        load(v: &[f64; WIDTH]) -> V = {
+            // SAFETY: `v` holds eight f64.
+            unsafe { _mm512_loadu_pd(v.as_ptr()) }
+        };
+        store(v: V) -> [f64; WIDTH] = {
+            let mut out = [0.0; WIDTH];
+            // SAFETY: `out` holds eight f64.
+            unsafe { _mm512_storeu_pd(out.as_mut_ptr(), v) };
+            out
+        };
+        tanh_x8(x: [f64; WIDTH]) -> [f64; WIDTH] = store(tanh(load(&x)));
+    }
+
+    tanh_in_lanes!("avx512f,avx512dq");
 }
 
 #[cfg(test)]
@@ -209,23 +364,21 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    fn check(xs: &[f64]) {
-        for chunk in xs.chunks_exact(4) {
-            let x = [chunk[0], chunk[1], chunk[2], chunk[3]];
-            // SAFETY: called only where `available` says the CPU has the features.
-            let got = unsafe { tanh_x4(x) };
-            for (x, y) in x.iter().zip(got) {
+    fn check<const W: usize>(xs: &[f64], tanh: impl Fn([f64; W]) -> [f64; W]) {
+        for chunk in xs.chunks_exact(W) {
+            let x: [f64; W] = std::array::from_fn(|i| chunk[i]);
+            for (x, y) in x.iter().zip(tanh(x)) {
                 assert!(
                     y.to_bits() == x.tanh().to_bits() || (y.is_nan() && x.is_nan()),
-                    "tanh({x:e}): lanes {y:e}, libm {:e}",
+                    "tanh({x:e}): {W} lanes {y:e}, libm {:e}",
                     x.tanh()
                 );
             }
         }
     }
 
-    /// Every lane is libm's `tanh` to the bit (on this machine's glibc, which the
-    /// committed policies were computed with): at the branch edges and their
+    /// Every lane, of both widths, is libm's `tanh` to the bit (on this machine's glibc,
+    /// which the committed policies were computed with): at the branch edges and their
     /// neighbours, and at two million draws on the scales a hidden unit sees.
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     #[test]
@@ -279,7 +432,20 @@ mod tests {
                 }
             });
         }
-        xs.truncate(xs.len() / 4 * 4);
-        check(&xs);
+        xs.truncate(xs.len() / 8 * 8);
+        // SAFETY: `available` has checked the CPU's features.
+        check(&xs, |x| unsafe { ymm::tanh_x4(x) });
+        if is_x86_feature_detected!("avx512f")
+            && is_x86_feature_detected!("avx512dq")
+            && is_x86_feature_detected!("avx512vl")
+        {
+            // The wide lanes on every input the narrow ones take, and shifted by four
+            // so that every input meets every lane.
+            assert!(available_x8());
+            // SAFETY: `available_x8` has checked the CPU's features.
+            check(&xs, |x| unsafe { zmm::tanh_x8(x) });
+            check(&xs[4..xs.len() - 4], |x| unsafe { zmm::tanh_x8(x) });
+            check(&xs, |x| unsafe { ymm_vl::tanh_x4(x) });
+        }
     }
 }

@@ -93,6 +93,21 @@ impl ActionNet {
         });
         kernel.action_lanes(&rows)
     }
+
+    /// [`ActionNet::preclip_lanes`] for `8 G` states in AVX-512 lanes.
+    pub(crate) fn preclip_lanes_x8<const G: usize>(
+        &self,
+        states: &[PlantState],
+    ) -> Option<[[f64; 8]; G]> {
+        let kernel = self.0.kernel.as_ref()?;
+        let rows: [[[f64; 4]; 8]; G] = std::array::from_fn(|g| {
+            std::array::from_fn(|i| {
+                let s = states[8 * g + i].as_slice();
+                [s[0], s[1], s[2], s[3]]
+            })
+        });
+        kernel.action_lanes_x8(&rows)
+    }
 }
 
 impl ActionLaw for ActionNet {

@@ -550,26 +550,38 @@ impl Controller for Policy {
         self.preclip(state).clamp(-self.limit_rad, self.limit_rad)
     }
 
-    /// Eight at a time in lanes where the CPU takes them (`command`'s bits each).
+    /// Sixteen at a time in AVX-512 lanes, or eight in AVX2 lanes, where the CPU takes
+    /// them (`command`'s bits each).
     fn command_many(&self, states: &[PlantState], commands_rad: &mut [f64]) {
-        const AT_ONCE: usize = 8;
-        let mut outs = commands_rad.chunks_exact_mut(AT_ONCE);
-        let mut rows = states.chunks_exact(AT_ONCE);
-        for (out, eight) in (&mut outs).zip(&mut rows) {
-            match self.action.preclip_lanes::<2>(eight) {
-                Some(u) => {
-                    for (c, u) in out.iter_mut().zip(u.iter().flatten()) {
-                        *c = u.clamp(-self.limit_rad, self.limit_rad);
-                    }
-                }
-                None => {
-                    for (c, s) in out.iter_mut().zip(eight) {
-                        *c = self.command(s);
-                    }
-                }
+        let clip = |u: f64| u.clamp(-self.limit_rad, self.limit_rad);
+        let n = states.len().min(commands_rad.len());
+        let (states, commands_rad) = (&states[..n], &mut commands_rad[..n]);
+        let mut done = 0;
+        while states.len() - done >= 16 {
+            let Some(u) = self.action.preclip_lanes_x8::<2>(&states[done..]) else {
+                break;
+            };
+            for (c, u) in commands_rad[done..done + 16]
+                .iter_mut()
+                .zip(u.iter().flatten())
+            {
+                *c = clip(*u);
             }
+            done += 16;
         }
-        for (c, s) in outs.into_remainder().iter_mut().zip(rows.remainder()) {
+        while states.len() - done >= 8 {
+            let Some(u) = self.action.preclip_lanes::<2>(&states[done..]) else {
+                break;
+            };
+            for (c, u) in commands_rad[done..done + 8]
+                .iter_mut()
+                .zip(u.iter().flatten())
+            {
+                *c = clip(*u);
+            }
+            done += 8;
+        }
+        for (c, s) in commands_rad[done..].iter_mut().zip(&states[done..]) {
             *c = self.command(s);
         }
     }

@@ -1,9 +1,13 @@
-//! A trained policy's commands for a batch of states (`Controller::command_many`, four
-//! at a time in AVX2 lanes where the CPU takes them) are its one-by-one commands to the
-//! bit, on the 3-state plant and on the lag's 4 states, for every batch length.
+//! A trained policy's commands for a batch of states (`Controller::command_many`,
+//! sixteen at a time in AVX-512 lanes or eight in AVX2 lanes where the CPU takes them)
+//! are its one-by-one commands (a layer's units in lanes there) to the bit, and both
+//! are the general code's (libm's `tanh`, no lanes), on the 3-state plant and on the
+//! lag's 4 states, for every batch length.
 
 mod common;
 
+use ac_train::dhp::ActionLaw;
+use ac_train::laws::ActionNet;
 use ac_train::Policy;
 use f8_plant::{Controller, EnvSpec, PlantState};
 use rand::{Rng, SeedableRng};
@@ -26,7 +30,9 @@ fn a_batch_of_commands_is_the_commands_one_by_one() {
     for id in ["F8Stall-v0", "F8StallLag-v0"] {
         let spec = EnvSpec::builtin(id).unwrap();
         let policy = Policy::from_file(common::trained(&spec, 4)).unwrap();
-        for n in (0..12).chain([1000]) {
+        let general = ActionNet::general(&policy.file().action);
+        let limit_rad = spec.elevator_limit_deg.to_radians();
+        for n in (0..40).chain([1000]) {
             let batch = states(&mut rng, n);
             let mut many = vec![f64::NAN; n];
             policy.command_many(&batch, &mut many);
@@ -35,6 +41,11 @@ fn a_batch_of_commands_is_the_commands_one_by_one() {
                     u.to_bits(),
                     policy.command(s).to_bits(),
                     "{id}, {n} states: {s:?}"
+                );
+                assert_eq!(
+                    u.to_bits(),
+                    general.preclip(s).clamp(-limit_rad, limit_rad).to_bits(),
+                    "{id}, {n} states, against the general code: {s:?}"
                 );
             }
         }
