@@ -212,9 +212,11 @@ impl<const N: usize, const H1: usize, const H2: usize> Fixed<N, H1, H2, 1> {
 /// The command for one state with a layer's four units in the four lanes of an AVX2
 /// register (`crate::lanes::ymm`, or `ymm_vl` with AVX-512VL's masks): one vector
 /// `tanh` a layer where the scalar code makes four calls, each unit's dot product
-/// summed in the scalar code's order, so [`Fixed::forward`]'s bits. Why: in flight the
-/// command waits for its two layers' `tanh` one after the other, and four scalar calls
-/// of a layer take longer than one in lanes.
+/// summed in the scalar code's order, so [`Fixed::forward`]'s bits. Why: two vector
+/// `tanh` are a quarter of eight calls' work, so commands that do not wait for each
+/// other (a training's, a batch's remainder) take about 1.4x less time; a command in
+/// flight still waits for two `tanh` latencies, which the lanes do not shorten (they
+/// compute every branch of fdlibm's, where the C library's predicted branches skip).
 #[cfg(target_arch = "x86_64")]
 macro_rules! forward_across_units {
     ($name:ident, $lanes:ident, $features:literal) => {
@@ -336,24 +338,27 @@ impl Kernel {
         None
     }
 
-    /// An action network's command with each layer's units in lanes where this CPU
-    /// takes them, else (and for the critics) the scalar code; the same bits.
+    /// An action network's output for one input (the first `inputs` used) with each
+    /// layer's units in lanes, where this CPU takes them; `None` for a critic or
+    /// without the lanes. For commands that do not wait for each other: in flight the
+    /// scalar code's is as soon or sooner (`Kernel::forward_into`).
     #[inline]
-    pub(crate) fn forward_into(&self, x: &[f64], y: &mut [f64]) {
+    pub(crate) fn action_across_units(&self, x: &[f64; 4]) -> Option<f64> {
         #[cfg(target_arch = "x86_64")]
-        if let Some(u) = match self {
-            Kernel::Action3(k) => k.forward_in_lanes(&array(x)),
-            Kernel::Action4(k) => k.forward_in_lanes(&array(x)),
+        return match self {
+            Kernel::Action3(k) => k.forward_in_lanes(&array(x)).map(|[y]| y),
+            Kernel::Action4(k) => k.forward_in_lanes(&array(x)).map(|[y]| y),
             _ => None,
-        } {
-            return y.copy_from_slice(&u);
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = x;
+            None
         }
-        each!(self, k => k.forward_into(x, y))
     }
 
-    /// [`Kernel::forward_into`] by the scalar code alone (the reference of the tests).
-    #[cfg(test)]
-    pub(crate) fn forward_scalar_into(&self, x: &[f64], y: &mut [f64]) {
+    #[inline]
+    pub(crate) fn forward_into(&self, x: &[f64], y: &mut [f64]) {
         each!(self, k => k.forward_into(x, y))
     }
 
@@ -443,7 +448,7 @@ mod tests {
                 let kernel = fast.kernel.as_ref().unwrap();
                 let scalar = |row: &[f64; 4]| {
                     let mut y = [0.0];
-                    kernel.forward_scalar_into(&row[..n], &mut y);
+                    kernel.forward_into(&row[..n], &mut y);
                     y[0]
                 };
                 for i in 0..20_000 {
@@ -458,8 +463,7 @@ mod tests {
                         assert_eq!(y.to_bits(), want.to_bits(), "{sizes:?} {origin:?} {row:?}");
                     }
                     for row in &rows {
-                        let mut y = [f64::NAN];
-                        kernel.forward_into(&row[..n], &mut y);
+                        let y = [kernel.action_across_units(row).unwrap()];
                         // And the AVX2 lanes across the units where AVX-512's serve.
                         // SAFETY: `available` has checked AVX2 and FMA.
                         let avx2 = match kernel {

@@ -1,19 +1,19 @@
 //! `tanh` in lanes, each lane the C library's `tanh` bit for bit: four values in an
-//! AVX2 register ([`ymm`]) or eight in an AVX-512 one ([`zmm`]), for the action
-//! network's commands (`crate::fixed`).
+//! AVX2 register ([`ymm`], or [`ymm_vl`] with AVX-512VL's masks) or eight in an
+//! AVX-512 one ([`zmm`]), for the action network's commands (`crate::fixed`).
 //!
 //! Why: an envelope scan, a region map or a robust score flies thousands of flights in
 //! lockstep, and there the scalar command is bound by the throughput of libm's `tanh`
-//! (eight calls a command); a single command in flight waits for its hidden layers'
-//! `tanh` one layer after the other, and one vector `tanh` over a layer's units takes
-//! about the time of one call. The lanes' `tanh` is the C library's own arithmetic
+//! (eight calls a command), and a single command does a quarter of the work with a
+//! layer's units in the lanes of one register (one vector `tanh` a layer, about the
+//! latency of one call). The lanes' `tanh` is the C library's own arithmetic
 //! (fdlibm's algorithm as glibc 2.36 evaluates it, with the products its FMA build of
 //! `expm1` fuses), every branch computed and the lane's own selected, so nothing
 //! changes but the time. The arithmetic is written once ([`tanh_in_lanes`]) over each
-//! register width's operations, so the two widths cannot differ.
+//! register width's operations, so the widths cannot differ.
 //!
 //! Used only on a CPU with FMA and AVX2 (where glibc takes that FMA build itself), and
-//! AVX-512F and DQ for the wide lanes, and where the lanes' `tanh` gives the platform's
+//! AVX-512F, DQ and VL for `zmm` and `ymm_vl`, and where the lanes' `tanh` gives the platform's
 //! bits at probes over every branch ([`available`], [`available_x8`]); the scalar code
 //! serves everywhere else. Pinned against the scalar command (libm's `tanh`) by the
 //! tests here and by the callers' tests.

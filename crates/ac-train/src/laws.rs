@@ -94,6 +94,16 @@ impl ActionNet {
         kernel.action_lanes(&rows)
     }
 
+    /// [`ActionLaw::preclip`] with each layer's units in lanes where this CPU takes
+    /// them (the same bits): for a command that no other waits for.
+    pub(crate) fn preclip_across_units(&self, x: &PlantState) -> Option<f64> {
+        let s = x.as_slice();
+        self.0
+            .kernel
+            .as_ref()?
+            .action_across_units(&[s[0], s[1], s[2], s[3]])
+    }
+
     /// [`ActionNet::preclip_lanes`] for `8 G` states in AVX-512 lanes.
     pub(crate) fn preclip_lanes_x8<const G: usize>(
         &self,

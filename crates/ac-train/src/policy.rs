@@ -550,8 +550,8 @@ impl Controller for Policy {
         self.preclip(state).clamp(-self.limit_rad, self.limit_rad)
     }
 
-    /// Sixteen at a time in AVX-512 lanes, or eight in AVX2 lanes, where the CPU takes
-    /// them (`command`'s bits each).
+    /// Sixteen at a time in AVX-512 lanes, or eight in AVX2 lanes, and the rest with a
+    /// layer's units in lanes, where the CPU takes them (`command`'s bits each).
     fn command_many(&self, states: &[PlantState], commands_rad: &mut [f64]) {
         let clip = |u: f64| u.clamp(-self.limit_rad, self.limit_rad);
         let n = states.len().min(commands_rad.len());
@@ -581,8 +581,13 @@ impl Controller for Policy {
             }
             done += 8;
         }
+        // The rest one at a time, each with a layer's units in lanes: these commands
+        // wait for none of the others, so the lanes' throughput counts.
         for (c, s) in commands_rad[done..].iter_mut().zip(&states[done..]) {
-            *c = self.command(s);
+            *c = match self.action.preclip_across_units(s) {
+                Some(u) => clip(u),
+                None => self.command(s),
+            };
         }
     }
 }
