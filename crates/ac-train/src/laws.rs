@@ -93,6 +93,31 @@ impl ActionNet {
         });
         kernel.action_lanes(&rows)
     }
+
+    /// [`ActionLaw::preclip`] with each layer's units in lanes where this CPU takes
+    /// them (the same bits): for a command that no other waits for.
+    pub(crate) fn preclip_across_units(&self, x: &PlantState) -> Option<f64> {
+        let s = x.as_slice();
+        self.0
+            .kernel
+            .as_ref()?
+            .action_across_units(&[s[0], s[1], s[2], s[3]])
+    }
+
+    /// [`ActionNet::preclip_lanes`] for `8 G` states in AVX-512 lanes.
+    pub(crate) fn preclip_lanes_x8<const G: usize>(
+        &self,
+        states: &[PlantState],
+    ) -> Option<[[f64; 8]; G]> {
+        let kernel = self.0.kernel.as_ref()?;
+        let rows: [[[f64; 4]; 8]; G] = std::array::from_fn(|g| {
+            std::array::from_fn(|i| {
+                let s = states[8 * g + i].as_slice();
+                [s[0], s[1], s[2], s[3]]
+            })
+        });
+        kernel.action_lanes_x8(&rows)
+    }
 }
 
 impl ActionLaw for ActionNet {
