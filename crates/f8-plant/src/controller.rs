@@ -17,7 +17,8 @@ pub trait Controller: Send + Sync {
     /// `commands_rad[i] = command(&states[i])`, bit for bit. The batch flights (envelope
     /// scans, region maps, robust scores) ask for a step's commands at once, so a
     /// controller whose command costs more than a plant step can compute several
-    /// together (the adaptive critic's action network takes four in AVX2 lanes).
+    /// together (the adaptive critic's action network takes sixteen in AVX-512 lanes, or
+    /// eight in AVX2).
     fn command_many(&self, states: &[PlantState], commands_rad: &mut [f64]) {
         for (c, s) in commands_rad.iter_mut().zip(states) {
             *c = self.command(s);
