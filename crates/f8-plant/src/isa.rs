@@ -23,14 +23,25 @@ static CAP: AtomicU8 = AtomicU8::new(Isa::Avx512 as u8);
 
 /// Caps the instruction set of the dispatched kernels (for tests and benchmarks,
 /// which run each path on one CPU); returns the cap it replaces. Every path gives the
-/// same bits, so the cap changes only the speed.
+/// same bits, so the cap changes only the speed (and a step running meanwhile on
+/// another thread may take either path).
 pub fn cap(isa: Isa) -> Isa {
-    match CAP.swap(isa as u8, Ordering::Relaxed) {
+    let before = CAP.swap(isa as u8, Ordering::Relaxed);
+    CHOSEN.store(UNKNOWN, Ordering::Relaxed);
+    from_u8(before)
+}
+
+fn from_u8(v: u8) -> Isa {
+    match v {
         0 => Isa::Portable,
         1 => Isa::Avx2,
         _ => Isa::Avx512,
     }
 }
+
+/// [`chosen`]'s answer, found once (every kernel call asks; `UNKNOWN` after a cap).
+static CHOSEN: AtomicU8 = AtomicU8::new(UNKNOWN);
+const UNKNOWN: u8 = u8::MAX;
 
 /// The instruction sets this CPU runs, narrowest first (whatever the cap).
 pub fn available() -> Vec<Isa> {
@@ -63,11 +74,21 @@ pub fn runs(isa: Isa) -> bool {
 /// The widest set both the CPU and the cap allow.
 #[inline(always)]
 pub(crate) fn chosen() -> Isa {
+    match CHOSEN.load(Ordering::Relaxed) {
+        UNKNOWN => choose(),
+        v => from_u8(v),
+    }
+}
+
+#[cold]
+fn choose() -> Isa {
     let cap = CAP.load(Ordering::Relaxed);
-    [Isa::Avx512, Isa::Avx2]
+    let isa = [Isa::Avx512, Isa::Avx2]
         .into_iter()
         .find(|&isa| cap >= isa as u8 && runs(isa))
-        .unwrap_or(Isa::Portable)
+        .unwrap_or(Isa::Portable);
+    CHOSEN.store(isa as u8, Ordering::Relaxed);
+    isa
 }
 
 /// Defines the method `$name`, which runs the `#[inline(always)]` method `$kernel`
