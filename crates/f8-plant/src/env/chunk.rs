@@ -411,13 +411,7 @@ impl Chunk {
         if let Some(air) = self.air.as_ref().filter(|_| SENSED) {
             let [ma, mt, mq] = air.measured();
             let measured = [&ma[..m], &mt[..m], &mq[..m]];
-            observe_measured_dispatched::<D, ALL>(
-                rules,
-                live,
-                measured,
-                [alpha, theta, q, elev],
-                obs,
-            );
+            observe_measured::<D, ALL>(rules, live, measured, [alpha, theta, q, elev], obs);
         }
     }
 
@@ -574,34 +568,6 @@ fn observe_measured<const D: usize, const ALL: bool>(
         };
         rules.observe(&shown, &mut obs[j * D..(j + 1) * D]);
     }
-}
-
-/// `observe_measured` compiled for the widest instruction set `crate::isa` allows
-/// (as the robust lanes' passes; the rest of the step's outputs stay AVX2).
-#[inline(always)]
-fn observe_measured_dispatched<const D: usize, const ALL: bool>(
-    rules: &Rules,
-    live: &[f64],
-    measured: [&[f64]; 3],
-    state: [&[f64]; 4],
-    obs: &mut [f32],
-) {
-    #[cfg(target_arch = "x86_64")]
-    if crate::isa::chosen() == crate::isa::Isa::Avx512 {
-        #[target_feature(enable = "avx512f,avx512dq,avx512vl")]
-        fn wide<const D: usize, const ALL: bool>(
-            rules: &Rules,
-            live: &[f64],
-            measured: [&[f64]; 3],
-            state: [&[f64]; 4],
-            obs: &mut [f32],
-        ) {
-            observe_measured::<D, ALL>(rules, live, measured, state, obs)
-        }
-        // SAFETY: the CPU has AVX-512F, DQ and VL (`chosen` checked).
-        return unsafe { wide::<D, ALL>(rules, live, measured, state, obs) };
-    }
-    observe_measured::<D, ALL>(rules, live, measured, state, obs)
 }
 
 /// One control interval's tally of every sub-env still flying, branch-free. Every
