@@ -366,9 +366,41 @@ def test_the_l1_reward_variant_pays_its_term_and_leaves_the_metrics_and_the_vect
     assert gap > 0.01
 
 
+def test_the_tolerance_bonus_is_paid_inside_the_tolerance_alike_in_the_single_and_vector_env():
+    kw = {"reward": {"l1_weight": 2.0, "tolerance_bonus_per_s": 0.1}}
+    bonus, plain = gym.make("F8Stall-v0", **kw), gym.make("F8Stall-v0", reward={"l1_weight": 2.0})
+    vec = gym.make_vec("F8Stall-v0", num_envs=2, vectorization_mode="vector_entry_point", **kw)
+    # From trim the zero command stays inside the 0.1 deg tolerance; from 0.3 deg of
+    # pitch it starts outside.
+    for theta_deg, inside in ((0.0, True), (0.3, False)):
+        opts = {"state": [0.0, np.radians(theta_deg), 0.0]}
+        bonus.reset(seed=1, options=opts)
+        plain.reset(seed=1, options=opts)
+        vec.reset(seed=1, options=opts)
+        zero = np.zeros(1, np.float32)
+        _, r, *_, info = bonus.step(zero)
+        _, r0, *_, info0 = plain.step(zero)
+        _, vr, *_ = vec.step(np.stack([zero, zero]))
+        assert r == (r0 + 0.1 * 0.01 if inside else r0)
+        assert vr[0] == r
+    bonus.reset(seed=1, options={"alpha0_deg": 30.0})
+    plain.reset(seed=1, options={"alpha0_deg": 30.0})
+    for _ in range(3000):
+        *_, term, trunc, info = bonus.step(np.array([0.1], np.float32))
+        *_, info0 = plain.step(np.array([0.1], np.float32))
+        if term or trunc:
+            break
+    assert info["cost"] == info0["cost"] and info["recovered"] == info0["recovered"]
+
+
 @pytest.mark.parametrize(
     "reward, named",
-    [({"l1_weight": -1.0}, "reward.l1_weight = -1"), ({"l2": 1.0}, "l2"), (3.0, "reward=3.0")],
+    [
+        ({"l1_weight": -1.0}, "reward.l1_weight = -1"),
+        ({"tolerance_bonus_per_s": 1e3}, "reward.tolerance_bonus_per_s = 1000"),
+        ({"l2": 1.0}, "l2"),
+        (3.0, "reward=3.0"),
+    ],
 )
 def test_bad_reward_options_are_named(reward, named):
     with pytest.raises(f8stall.SpecError, match=re.escape(named)):

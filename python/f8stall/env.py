@@ -127,8 +127,10 @@ class F8StallEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``initial_state``, ``divergence``, ``recovery``, ``reward``: dicts of (some of)
       the spec's tables of those names. ``reward={"l1_weight": w}`` is the reward
       variant: each control interval also pays ``w * dt * (|alpha| + |theta| + |q|)``
-      (rad, rad/s) at its end, a gradient near trim where the quadratic cost fades
-      (0 by default; J and every score stay the paper's cost).
+      (rad, rad/s) at its end, a gradient near trim where the quadratic cost fades;
+      ``"tolerance_bonus_per_s": b`` adds ``b * dt`` for each interval that ends
+      inside the recovery tolerance (both 0 by default; J and every score stay the
+      paper's cost).
     - ``render_mode``: ``"rgb_array"`` (a 400 x 600 picture, no display needed) or
       ``"human"`` (a pygame window).
     - ``max_episode_steps``: gymnasium's own ``TimeLimit``.

@@ -147,6 +147,18 @@ pub struct Reward {
     /// gradient there. 0: the paper's cost alone.
     #[serde(default)]
     pub l1_weight: f64,
+    /// Paid (per second: `tolerance_bonus_per_s * dt_s` a control interval) for each
+    /// interval that ends inside the recovery tolerance, the strict test's box. The L1
+    /// term's pull on a steady pitch offset of a few tenths of a degree is a few
+    /// thousandths per second, too faint for a learned policy to remove; this makes
+    /// the last tenths worth as much as the recovery. 0: none.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub tolerance_bonus_per_s: f64,
+}
+
+// A spec written before the bonus existed keeps its bytes (policy files embed theirs).
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 fn default_dt() -> f64 {
@@ -433,6 +445,11 @@ impl EnvSpec {
             "reward.l1_weight",
             self.reward.l1_weight,
             limits::REWARD_L1_WEIGHT,
+        )?;
+        within(
+            "reward.tolerance_bonus_per_s",
+            self.reward.tolerance_bonus_per_s,
+            limits::REWARD_TOLERANCE_BONUS_PER_S,
         )?;
         let s = &self.initial_state;
         range("initial_state.alpha_deg", s.alpha_deg)?;

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::tally::TallyRules;
+use crate::env::tally::{outside, TallyRules};
 use crate::plant::{Plant, PlantState};
 use crate::robust::RobustRules;
 use crate::spec::EnvSpec;
@@ -28,6 +28,9 @@ pub struct Rules {
     pub horizon_intervals: usize,
     /// The reward variant's L1 weight times `dt_s` (0 for the paper's reward).
     pub l1_per_interval: f64,
+    /// The reward variant's bonus times `dt_s` (0: none), paid inside the recovery
+    /// tolerance (the tally's: the lag's deflection too).
+    pub bonus_per_interval: f64,
     /// The robustness tables (`None`: the nominal plant, stepped by the nominal
     /// kernels; decided here once, not per step).
     pub robust: Option<RobustRules>,
@@ -51,6 +54,7 @@ impl Rules {
             action_repeat: spec.action_repeat as usize,
             horizon_intervals: spec.max_episode_steps(),
             l1_per_interval: spec.reward.l1_weight * spec.dt_s,
+            bonus_per_interval: spec.reward.tolerance_bonus_per_s * spec.dt_s,
             robust: RobustRules::new(spec),
         }
     }
@@ -85,8 +89,9 @@ impl Rules {
     }
 
     /// What one interval that ended in `state` pays: minus its cost, minus the
-    /// reward variant's L1 term, minus the penalty when it departs. An interval that
-    /// blows up still pays the penalty with a finite reward.
+    /// reward variant's L1 term, minus the penalty when it departs, plus the variant's
+    /// bonus when it ends inside the tolerance. An interval that blows up still pays
+    /// the penalty with a finite reward.
     #[inline(always)]
     pub fn reward(&self, cost: f64, state: &[f64; 4], diverged: bool) -> f64 {
         let cost = if cost.is_finite() { cost } else { 0.0 };
@@ -101,7 +106,15 @@ impl Rules {
                 0.0
             }
         };
-        -cost - l1 - if diverged { self.penalty } else { 0.0 }
+        let paid = -cost - l1 - if diverged { self.penalty } else { 0.0 };
+        // Added only when earned (`+ 0.0` would turn a reward of -0.0 into +0.0), and
+        // with `&`, not `&&`: a select, which keeps the interval loop vectorised.
+        let t = &self.tally;
+        if (self.bonus_per_interval != 0.0) & !outside(state, t.tolerance_rad, t.full_state) {
+            paid + self.bonus_per_interval
+        } else {
+            paid
+        }
     }
 
     /// The observation: the state as float32, clipped into the Box (a diverged state

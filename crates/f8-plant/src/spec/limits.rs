@@ -69,6 +69,11 @@ pub const DIVERGENCE_PITCH_RATE_DEG_S: Interval = Interval::above(0.0, 3600.0);
 /// and more only drowns it.
 pub const REWARD_L1_WEIGHT: Interval = Interval::closed(0.0, 100.0);
 
+/// `reward.tolerance_bonus_per_s`, 1/s. A recovery from 35 deg costs about 0.3 (J);
+/// at 100 a second inside the tolerance is worth 300 of them, and more only drowns the
+/// paper's cost further.
+pub const REWARD_TOLERANCE_BONUS_PER_S: Interval = Interval::closed(0.0, 100.0);
+
 /// `uncertainty.*`: the fraction each coefficient may move. At 0.5 a coefficient is
 /// anywhere from half to one and a half times its value, past any wind-tunnel or
 /// flight-test uncertainty of a fitted model; at 1 a coefficient could vanish or

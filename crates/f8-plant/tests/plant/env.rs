@@ -157,6 +157,47 @@ fn the_l1_reward_variant_pays_its_term_per_interval_and_leaves_the_metrics_alone
 }
 
 #[test]
+fn the_tolerance_bonus_is_paid_for_each_interval_that_ends_inside_the_tolerance() {
+    for lag in [false, true] {
+        let mut spec = spec_with(Model::Affine, lag, 0.01, 1, 30.0);
+        spec.reward.l1_weight = 2.0;
+        let plain = spec.clone();
+        spec.reward.tolerance_bonus_per_s = 0.1;
+        let tolerance = spec.recovery.tolerance_deg.to_radians();
+        let (mut env, mut without) = (Env::new(&spec), Env::new(&plain));
+        let mut counts = [0; 2];
+        // From inside the tolerance, from a start that leaves it and from one outside.
+        for s0 in [
+            state(0.05, -0.05, 0.02),
+            state(0.09, 0.0, 0.09),
+            state(0.0, 0.3, 0.0),
+        ] {
+            env.reset(s0);
+            without.reset(s0);
+            for _ in 0..20 {
+                let (t, w) = (env.step(0.01).unwrap(), without.step(0.01).unwrap());
+                let s = env.state();
+                let inside = s
+                    .iter()
+                    .take(if lag { 4 } else { 3 })
+                    .all(|x| x.abs() <= tolerance);
+                counts[inside as usize] += 1;
+                let bonus = if inside { 0.1 * 0.01 } else { 0.0 };
+                assert_eq!(t.reward, if inside { w.reward + bonus } else { w.reward });
+            }
+            assert_eq!(env.metrics().unwrap(), without.metrics().unwrap());
+        }
+        assert!(counts[0] > 0 && counts[1] > 0, "lag {lag}: {counts:?}");
+    }
+    // Without the bonus a spec's JSON has no such key: the files written before it
+    // (policies embed their spec) keep their bytes.
+    let spec = spec_with(Model::Affine, false, 0.01, 1, 30.0);
+    assert!(!serde_json::to_string(&spec)
+        .unwrap()
+        .contains("tolerance_bonus"));
+}
+
+#[test]
 fn a_departure_within_a_repeated_step_ends_it_there() {
     let spec = spec_with(Model::Affine, false, 0.01, 50, 30.0);
     let mut env = Env::new(&spec);

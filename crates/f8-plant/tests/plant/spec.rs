@@ -437,6 +437,7 @@ fn valid_specs() -> impl Strategy<Value = EnvSpec> {
                 },
                 reward: Reward {
                     l1_weight: band * 10.0,
+                    tolerance_bonus_per_s: tol,
                 },
                 uncertainty: None,
                 turbulence: None,
@@ -666,6 +667,13 @@ const BOUNDS: &[Bounded] = &[
         key: "reward.l1_weight",
         set: |s, v| s.reward.l1_weight = v,
         range: limits::REWARD_L1_WEIGHT,
+        max: Some(100.0),
+        min: Some(0.0),
+    },
+    Bounded {
+        key: "reward.tolerance_bonus_per_s",
+        set: |s, v| s.reward.tolerance_bonus_per_s = v,
+        range: limits::REWARD_TOLERANCE_BONUS_PER_S,
         max: Some(100.0),
         min: Some(0.0),
     },
