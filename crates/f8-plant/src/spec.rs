@@ -150,8 +150,8 @@ pub struct Reward {
     /// Paid (per second: `tolerance_bonus_per_s * dt_s` a control interval) for each
     /// interval that ends inside the recovery tolerance, the strict test's box. The L1
     /// term's pull on a steady pitch offset of a few tenths of a degree is a few
-    /// thousandths per second, too faint for a learned policy to remove; this makes
-    /// the last tenths worth as much as the recovery. 0: none.
+    /// thousandths per second; this prices the last tenths on their own. Tried on PPO
+    /// it did not remove that offset (docs/baselines.md). 0: none.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub tolerance_bonus_per_s: f64,
 }
