@@ -116,6 +116,22 @@ def _tiny_ppo(tmp_path: Path, normalize: bool):
     return model, venv
 
 
+def test_a_training_run_writes_its_folder_and_nothing_in_the_temp_dir(tmp_path, monkeypatch):
+    import tempfile
+
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+    record = training.train_one(
+        "ppo", 0, str(tmp_path / "agents"), str(HYPERPARAMS), quick=True, progress_bar=False
+    )
+    assert record["env_steps"] >= zoo.QUICK["ppo"]["n_timesteps"]
+    assert (tmp_path / "agents" / "ppo-seed0" / "agent.json").is_file()
+    # SB3's default logger would leave an empty SB3-<date> folder there (torch may
+    # keep its compile cache there: not ours to remove).
+    assert [p.name for p in temp.iterdir() if p.name.startswith("SB3-")] == []
+
+
 @pytest.mark.parametrize("normalize", [True, False])
 def test_a_saved_agent_flies_raw_observations_at_its_decision_interval(tmp_path, normalize):
     from f8stall.sb3 import load_agent, save_agent

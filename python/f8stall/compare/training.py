@@ -99,6 +99,7 @@ def train_one(
 
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import VecNormalize
 
     import f8stall
@@ -127,6 +128,9 @@ def train_one(
     module, name = ALGORITHMS[algo]
     cls = getattr(importlib.import_module(module), name)
     model = cls(hp["policy"], venv, seed=seed, device="cpu", verbose=0, **algorithm_kwargs(hp))
+    # SB3's default logger makes an empty tempdir/SB3-<date> folder on every learn();
+    # the run's record and learning curve are its log.
+    model.set_logger(Logger(folder=None, output_formats=[]))
     record: dict[str, Any] = {
         "algo": algo,
         "seed": seed,
