@@ -122,6 +122,8 @@ def test_a_training_run_writes_its_folder_and_nothing_in_the_temp_dir(tmp_path, 
     temp = tmp_path / "temp"
     temp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(temp))
+    # Where SB3's default logger would go (conftest points it elsewhere for the rest).
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
     record = training.train_one(
         "ppo", 0, str(tmp_path / "agents"), str(HYPERPARAMS), quick=True, progress_bar=False
     )
