@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 from pathlib import Path
 
@@ -16,13 +15,9 @@ def sb3_logs_in_the_test_folder(tmp_path_factory):
     """SB3 makes a tempdir/SB3-<date> folder for each model trained without a logger of
     its own (the tests' tiny models, the zoo's runs, which inherit the variable): keep
     them in pytest's folder, not the machine's temp dir."""
-    before = os.environ.get("SB3_LOGDIR")
-    os.environ["SB3_LOGDIR"] = str(tmp_path_factory.mktemp("sb3-logs"))
-    yield
-    if before is None:
-        os.environ.pop("SB3_LOGDIR", None)
-    else:
-        os.environ["SB3_LOGDIR"] = before
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3-logs")))
+        yield
 
 
 @pytest.fixture(scope="session")
