@@ -182,11 +182,14 @@ pub fn envelope_of<P: BatchPolicy>(
             criterion,
         });
     };
+    // Above the first failure: the grid points that meet the criterion again (trim's
+    // failure too hides none of them).
+    let islands_deg = (fail + 1..=n).filter(|&i| met[i]).map(grid).collect();
     if fail == 0 {
         return Ok(Envelope {
             alpha0_deg: 0.0,
             first_failure_deg: Some(0.0),
-            islands_deg: vec![],
+            islands_deg,
             criterion,
         });
     }
@@ -200,7 +203,6 @@ pub fn envelope_of<P: BatchPolicy>(
             hi = mid;
         }
     }
-    let islands_deg = (fail + 1..=n).filter(|&i| met[i]).map(grid).collect();
     Ok(Envelope {
         // Divided, not multiplied, by the grid count: 27.15, not 27.150000000000002.
         alpha0_deg: (lo / options.resolution_deg).floor() / options.resolution_deg.recip(),

@@ -94,7 +94,7 @@ pub fn robust_envelope_of<P: BatchPolicy>(
                 done.push(Some(Envelope {
                     alpha0_deg: 0.0,
                     first_failure_deg: Some(0.0),
-                    islands_deg: vec![],
+                    islands_deg: (1..=n).filter(|&i| m[i]).map(grid).collect(),
                     criterion,
                 }));
             }

@@ -207,14 +207,14 @@ fn envelopes_match_the_paper() {
 /// Recovers (flying the 3rd-order law) from alpha0 in `recoverable` and, elsewhere,
 /// holds the elevator at 3 deg, which never settles. It learns each flight's alpha0
 /// from the state it is shown at the flight's first step.
-struct Holed {
+pub(crate) struct Holed {
     recoverable: fn(f64) -> bool,
     law: GarrardJordan,
     alpha0_deg: Vec<f64>,
 }
 
 impl Holed {
-    fn new(recoverable: fn(f64) -> bool) -> Holed {
+    pub(crate) fn new(recoverable: fn(f64) -> bool) -> Holed {
         Holed {
             recoverable,
             law: GarrardJordan::third_order(),
@@ -288,4 +288,23 @@ fn the_envelope_reports_a_hole_at_trim_and_a_clean_sweep() {
     let e = holed_envelope(&spec, &mut all, &opts);
     assert_eq!((e.alpha0_deg, e.first_failure_deg), (10.0, None));
     assert!(e.islands_deg.is_empty());
+}
+
+#[test]
+fn a_failure_at_trim_still_reports_the_islands_above_it() {
+    let spec = EnvSpec::default();
+    let opts = EnvelopeOptions {
+        max_alpha0_deg: 6.0,
+        ..EnvelopeOptions::default()
+    };
+    // Fails from trim only (as an agent that cycles about trim from rest may), and
+    // recovers from every grid point of (0, 5).
+    let mut c = Holed::new(|a| a > 0.01 && a < 5.0);
+    let e = holed_envelope(&spec, &mut c, &opts);
+    assert_eq!((e.alpha0_deg, e.first_failure_deg), (0.0, Some(0.0)));
+    let expected: Vec<f64> = (1..100).map(|i| i as f64 * 0.05).collect();
+    assert_eq!(e.islands_deg.len(), expected.len(), "{:?}", e.islands_deg);
+    for (got, want) in e.islands_deg.iter().zip(&expected) {
+        assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+    }
 }

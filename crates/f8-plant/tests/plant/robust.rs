@@ -529,3 +529,26 @@ fn sub_env_i_is_the_single_env_on_every_instruction_set() {
         }
     }
 }
+
+/// The robust search reports, per plant, the islands above a failure at trim, as the
+/// nominal one does.
+#[test]
+fn a_plant_that_fails_at_trim_still_reports_its_islands() {
+    use f8_plant::envelope::EnvelopeOptions;
+    use f8_plant::robust::envelope::robust_envelope_of;
+    let opts = EnvelopeOptions {
+        max_alpha0_deg: 3.0,
+        ..EnvelopeOptions::default()
+    };
+    let mut c = crate::protocol::Holed::new(|a| a > 0.01 && a < 2.0);
+    let r = robust_envelope_of(&EnvSpec::default(), &mut c, &[4, 9], &opts).expect("valid");
+    let expected: Vec<f64> = (1..40).map(|i| i as f64 * 0.05).collect();
+    for p in &r.plants {
+        let e = &p.envelope;
+        assert_eq!((e.alpha0_deg, e.first_failure_deg), (0.0, Some(0.0)));
+        assert_eq!(e.islands_deg.len(), expected.len(), "{:?}", e.islands_deg);
+        for (got, want) in e.islands_deg.iter().zip(&expected) {
+            assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+        }
+    }
+}
