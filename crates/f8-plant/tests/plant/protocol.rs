@@ -245,6 +245,14 @@ fn holed_envelope(spec: &EnvSpec, c: &mut Holed, opts: &EnvelopeOptions) -> Enve
     envelope_of(spec, c, opts).expect("valid starts")
 }
 
+/// The islands found are the grid points expected, to rounding.
+pub(crate) fn assert_islands(found: &[f64], expected: &[f64]) {
+    assert_eq!(found.len(), expected.len(), "{found:?}");
+    for (got, want) in found.iter().zip(expected) {
+        assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+    }
+}
+
 #[test]
 fn the_envelope_stops_at_a_hole_and_reports_islands_above_it() {
     let spec = EnvSpec::default();
@@ -267,10 +275,7 @@ fn the_envelope_stops_at_a_hole_and_reports_islands_above_it() {
         .map(|i| i as f64 * 0.05)
         .filter(|&a| a > fail && (c.recoverable)(a))
         .collect();
-    assert_eq!(e.islands_deg.len(), expected.len(), "{:?}", e.islands_deg);
-    for (got, want) in e.islands_deg.iter().zip(&expected) {
-        assert!((got - want).abs() < 1e-9, "{got} vs {want}");
-    }
+    assert_islands(&e.islands_deg, &expected);
     assert!(e.islands_deg.first().unwrap() >= &14.0 && e.islands_deg.last().unwrap() <= &23.0);
 }
 
@@ -284,27 +289,16 @@ fn the_envelope_reports_a_hole_at_trim_and_a_clean_sweep() {
     let mut none = Holed::new(|_| false);
     let e = holed_envelope(&spec, &mut none, &opts);
     assert_eq!((e.alpha0_deg, e.first_failure_deg), (0.0, Some(0.0)));
+    assert!(e.islands_deg.is_empty());
+    // Failing from trim alone (as an agent that cycles about trim from rest may) hides
+    // none of the recoveries above it: every grid point of (0, 5) is an island.
+    let mut trim = Holed::new(|a| a > 0.01 && a < 5.0);
+    let e = holed_envelope(&spec, &mut trim, &opts);
+    assert_eq!((e.alpha0_deg, e.first_failure_deg), (0.0, Some(0.0)));
+    let expected: Vec<f64> = (1..100).map(|i| i as f64 * 0.05).collect();
+    assert_islands(&e.islands_deg, &expected);
     let mut all = Holed::new(|_| true);
     let e = holed_envelope(&spec, &mut all, &opts);
     assert_eq!((e.alpha0_deg, e.first_failure_deg), (10.0, None));
     assert!(e.islands_deg.is_empty());
-}
-
-#[test]
-fn a_failure_at_trim_still_reports_the_islands_above_it() {
-    let spec = EnvSpec::default();
-    let opts = EnvelopeOptions {
-        max_alpha0_deg: 6.0,
-        ..EnvelopeOptions::default()
-    };
-    // Fails from trim only (as an agent that cycles about trim from rest may), and
-    // recovers from every grid point of (0, 5).
-    let mut c = Holed::new(|a| a > 0.01 && a < 5.0);
-    let e = holed_envelope(&spec, &mut c, &opts);
-    assert_eq!((e.alpha0_deg, e.first_failure_deg), (0.0, Some(0.0)));
-    let expected: Vec<f64> = (1..100).map(|i| i as f64 * 0.05).collect();
-    assert_eq!(e.islands_deg.len(), expected.len(), "{:?}", e.islands_deg);
-    for (got, want) in e.islands_deg.iter().zip(&expected) {
-        assert!((got - want).abs() < 1e-9, "{got} vs {want}");
-    }
 }

@@ -546,9 +546,6 @@ fn a_plant_that_fails_at_trim_still_reports_its_islands() {
     for p in &r.plants {
         let e = &p.envelope;
         assert_eq!((e.alpha0_deg, e.first_failure_deg), (0.0, Some(0.0)));
-        assert_eq!(e.islands_deg.len(), expected.len(), "{:?}", e.islands_deg);
-        for (got, want) in e.islands_deg.iter().zip(&expected) {
-            assert!((got - want).abs() < 1e-9, "{got} vs {want}");
-        }
+        crate::protocol::assert_islands(&e.islands_deg, &expected);
     }
 }
