@@ -159,6 +159,15 @@ pub fn envelope(
     }
 }
 
+/// The grid points above the first failure (grid index `fail`) that meet the criterion
+/// again, deg: `met` holds the criterion at every grid point.
+pub(crate) fn islands_above(met: &[bool], fail: usize, grid: impl Fn(usize) -> f64) -> Vec<f64> {
+    (fail + 1..met.len())
+        .filter(|&i| met[i])
+        .map(grid)
+        .collect()
+}
+
 /// The envelope of any batch policy: the grid is flown as one batch, each bisection
 /// point alone.
 pub fn envelope_of<P: BatchPolicy>(
@@ -182,9 +191,8 @@ pub fn envelope_of<P: BatchPolicy>(
             criterion,
         });
     };
-    // Above the first failure: the grid points that meet the criterion again (trim's
-    // failure too hides none of them).
-    let islands_deg = (fail + 1..=n).filter(|&i| met[i]).map(grid).collect();
+    // Trim's failure too hides none of them.
+    let islands_deg = islands_above(&met, fail, grid);
     if fail == 0 {
         return Ok(Envelope {
             alpha0_deg: 0.0,

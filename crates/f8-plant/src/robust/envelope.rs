@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::fly::{fly_batch_seeded, BatchPolicy, FlyError};
-use crate::envelope::{Envelope, EnvelopeOptions};
+use crate::envelope::{islands_above, Envelope, EnvelopeOptions};
 use crate::protocol::alpha_state;
 use crate::spec::EnvSpec;
 
@@ -94,7 +94,7 @@ pub fn robust_envelope_of<P: BatchPolicy>(
                 done.push(Some(Envelope {
                     alpha0_deg: 0.0,
                     first_failure_deg: Some(0.0),
-                    islands_deg: (1..=n).filter(|&i| m[i]).map(grid).collect(),
+                    islands_deg: islands_above(m, 0, grid),
                     criterion,
                 }));
             }
@@ -139,7 +139,7 @@ pub fn robust_envelope_of<P: BatchPolicy>(
                     alpha0_deg: (lo / options.resolution_deg).floor()
                         / options.resolution_deg.recip(),
                     first_failure_deg: Some(hi),
-                    islands_deg: (fail + 1..=n).filter(|&i| met[k][i]).map(grid).collect(),
+                    islands_deg: islands_above(met[k], fail, grid),
                     criterion,
                 }
             });
