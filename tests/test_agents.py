@@ -15,6 +15,7 @@ import pytest
 
 import f8stall
 from f8stall.compare import training, tuning, zoo
+from f8stall.compare.tables import csv_text
 
 ROOT = Path(__file__).resolve().parents[1]
 HYPERPARAMS = ROOT / "scripts" / "hyperparams"
@@ -196,23 +197,131 @@ class _Trial:
         return choices[-1]
 
 
+@pytest.mark.parametrize("width", sorted(tuning.WIDTHS))
 @pytest.mark.parametrize("algo", ALGOS)
-def test_every_tuning_sample_is_an_agent_the_algorithm_builds(algo):
+def test_every_tuning_sample_is_an_agent_the_algorithm_builds(algo, width):
     import importlib
 
     from f8stall.sb3 import F8StallSB3VecEnv
 
     base = zoo.load_hyperparams(algo, HYPERPARAMS)
-    params = tuning.sample(algo, _Trial())
+    params = tuning.sample(algo, _Trial(), width)
     hp = {**base, **tuning.overrides_for(algo, params, base)}
     decision_s = 0.01 * hp["env_kwargs"]["action_repeat"]
     assert hp["gamma"] == pytest.approx(zoo.gamma_for(params["horizon_s"], decision_s), abs=1e-6)
-    assert hp["env_kwargs"]["reward"] == {"l1_weight": params["l1_weight"]}
+    reward = {"l1_weight": params["l1_weight"]}
+    if width == "wide":
+        # The wide space's last choices: a 40 s horizon, L1 weight 4, a bonus of 0.1.
+        assert (params["horizon_s"], params["l1_weight"]) == (40.0, 4.0)
+        reward["tolerance_bonus_per_s"] = 0.1
+    assert hp["env_kwargs"]["reward"] == reward
     module, name = zoo.ALGORITHMS[algo]
     cls = getattr(importlib.import_module(module), name)
     venv = F8StallSB3VecEnv(num_envs=hp["n_envs"], **hp["env_kwargs"])
     model = cls(hp["policy"], venv, device="cpu", **zoo.algorithm_kwargs(hp))
     assert model.gamma == hp["gamma"]
+
+
+def test_the_practical_measure_counts_the_grid_up_to_the_envelope_and_the_islands():
+    # An envelope of 10.02 deg: the 200 grid points 0.05-10.00 deg.
+    assert tuning.practical_measure_deg(10.02, []) == pytest.approx(10.0)
+    # Islands above it count, those above 38.5 deg do not.
+    assert tuning.practical_measure_deg(10.02, [12.0, 12.05, 38.5, 38.55]) == pytest.approx(10.15)
+    # An envelope of 0 (a failure at trim) with the whole region above it: 770 points.
+    islands = [round(0.05 * k, 2) for k in range(1, 900)]
+    assert tuning.practical_measure_deg(0.0, islands) == pytest.approx(38.5)
+    assert tuning.practical_measure_deg(45.0, []) == pytest.approx(38.5)
+
+
+def test_a_study_refuses_an_unknown_width_objective_or_budget(tmp_path):
+    for kwargs, named in [
+        ({"width": "narrow"}, "'narrow'"),
+        ({"objective": "return"}, "'return'"),
+        ({"budget_s": -1.0}, "-1.0"),
+        ({"budget_s": float("nan")}, "nan"),
+        ({"trial_max_minutes": 0.0}, "trial_max_minutes=0.0"),
+    ]:
+        with pytest.raises(ValueError, match=named):
+            tuning.run_study("sac", 1, tmp_path, HYPERPARAMS, **kwargs)
+    assert not list(tmp_path.iterdir())
+
+
+def _study_csv(path: Path, params: list[dict], numbers: list[int] | None = None) -> None:
+    rows = []
+    for k, p in zip(numbers or range(len(params)), params, strict=True):
+        row = dict.fromkeys(tuning.TRIAL_COLUMNS, 0.0)
+        row.update(trial=k, params=json.dumps(p, sort_keys=True), env_steps=600)
+        row.update(state="complete", study_s=10.0 * (k + 1))
+        rows.append(row)
+    path.write_text(csv_text(rows, tuning.TRIAL_COLUMNS))
+
+
+def test_a_resumed_study_refuses_a_csv_it_cannot_continue(tmp_path):
+    sac = tuning.sample("sac", _Trial(), "wide")
+    # Another space's point (the wide one's into the base space).
+    _study_csv(tmp_path / "sac.csv", [sac])
+    with pytest.raises(ValueError, match="not a point of sac's 'base' space"):
+        tuning.run_study("sac", 2, tmp_path, HYPERPARAMS, width="base", resume=True)
+    # A gap in the trial numbers.
+    _study_csv(tmp_path / "sac.csv", [sac, sac], numbers=[0, 2])
+    with pytest.raises(ValueError, match="trial row 1: trial 2"):
+        tuning.run_study("sac", 3, tmp_path, HYPERPARAMS, width="wide", resume=True)
+    # Past its budget already: nothing runs, the rows come back as they were.
+    _study_csv(tmp_path / "sac.csv", [sac])
+    rows = tuning.run_study(
+        "sac", 5, tmp_path, HYPERPARAMS, width="wide", resume=True, budget_s=5.0, workers=1
+    )
+    assert [(r["trial"], r["study_s"]) for r in rows] == [(0, 10.0)]
+    assert not (tmp_path / "trials").exists()
+
+
+@pytest.mark.slow
+def test_a_resumed_study_draws_and_scores_what_the_uninterrupted_one_does(tmp_path):
+    def study(out: Path, trials: int, resume: bool = False) -> list[dict]:
+        return tuning.run_study(
+            "td3",
+            trials,
+            out,
+            HYPERPARAMS,
+            workers=1,
+            quick=True,
+            width="wide",
+            objective="measure",
+            resume=resume,
+        )
+
+    whole = study(tmp_path / "whole", 3)
+    # Stopped after two trials: the third is drawn by the resumed study's sampler.
+    study(tmp_path / "split", 2)
+    split = study(tmp_path / "split", 3, resume=True)
+    keys = ("trial", "params", "objective", "envelope_no_departure_deg", "env_steps")
+    assert [[r[k] for k in keys] for r in split] == [[r[k] for k in keys] for r in whole]
+    # The clock goes on across the resumption.
+    assert split[0]["study_s"] < split[1]["study_s"] < split[2]["study_s"]
+
+
+@pytest.mark.slow
+def test_a_study_past_its_time_budget_starts_no_more_trials_and_a_trial_stops_at_its_cap(
+    tmp_path,
+):
+    rows = tuning.run_study(
+        "sac",
+        trials=3,
+        out_dir=tmp_path,
+        hyperparams_dir=HYPERPARAMS,
+        workers=1,
+        quick=True,
+        width="wide",
+        objective="measure",
+        budget_s=1e-6,
+        trial_max_minutes=1e-4,
+    )
+    # The first trial always runs; after it the budget is spent.
+    assert [r["trial"] for r in rows] == [0]
+    # Its training stopped at the trial's cap, short of the quick budget's 600 steps.
+    assert 0 < rows[0]["env_steps"] < 600
+    assert rows[0]["objective"] == rows[0]["practical_measure_deg"]
+    assert (tmp_path / "sac-best.yml").is_file()
 
 
 @pytest.mark.slow

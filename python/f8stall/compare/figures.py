@@ -26,6 +26,7 @@ __all__ = [
     "figure_cost",
     "figure_envelope",
     "figure_learning_curves",
+    "figure_search_budget",
     "line_styles",
     "save_figure",
 ]
@@ -199,5 +200,53 @@ def figure_cost(
     ax.set_ylabel("J (recovered only)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def figure_search_budget(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
+    """Each algorithm's search time (worker hours) as a stacked bar, a segment per
+    study or round of hand runs (hatched where the time is an estimate), with the
+    largest total as a line: the budget every other algorithm is measured against."""
+    import matplotlib
+    from matplotlib.patches import Patch
+
+    order = list(dict.fromkeys(r["algorithm"] for r in rows))
+    fig = _figure((9, 0.6 * len(order) + 2.2))
+    ax = fig.subplots()
+    palette = matplotlib.colormaps["tab10"]
+    left = dict.fromkeys(order, 0.0)
+    # A colour per kind of search: by hand, and each study folder ("Optuna, wide/").
+    colours: dict[str, Any] = {}
+    for r in rows:
+        search = str(r["search"])
+        if search.startswith("Optuna, "):
+            folder = search.removeprefix("Optuna, ").rpartition("/")[0]
+            kind = f"Optuna, results/tuning/{folder + '/' if folder else ''}"
+        else:
+            kind = "by hand"
+        colours.setdefault(kind, palette(len(colours) % 10))
+        hours = float(r["worker_s"]) / 3600.0
+        ax.barh(
+            order.index(r["algorithm"]),
+            hours,
+            left=left[r["algorithm"]],
+            color=colours[kind],
+            edgecolor="white",
+            hatch=None if r["measured"] else "//",
+        )
+        left[r["algorithm"]] += hours
+    for y, algo in enumerate(order):
+        ax.text(left[algo], y, f" {left[algo]:.2f} h", va="center", fontsize=8)
+    most = max(left.values())
+    line = ax.axvline(most, color="black", ls="--", lw=1.0, label=f"the largest, {most:.2f} h")
+    ax.set_yticks(range(len(order)), [a.upper() for a in order])
+    ax.invert_yaxis()
+    ax.set_xlabel("training wall time of the runs that chose each set-up (worker hours)")
+    ax.set_xlim(0.0, most * 1.15)
+    handles = [Patch(facecolor=c, label=k) for k, c in colours.items()]
+    handles += [Patch(facecolor="white", edgecolor="grey", hatch="//", label="estimated"), line]
+    ax.legend(handles=handles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=5)
+    ax.set_title("Search budget per algorithm (hatched: estimated)", fontsize=10)
     fig.tight_layout()
     save_figure(fig, path)

@@ -15,7 +15,17 @@ as a zoo YAML, ``<out>/<algo>-best.yml``.
 The spaces follow rl-baselines3-zoo's samplers (learning rate, batch, network,
 entropy or noise, update ratio) with the discount sampled as a horizon in seconds
 (``gamma = exp(-k dt / horizon_s)``) and the reward variant's L1 weight, the same for
-every algorithm.
+every algorithm. Two widths of the shared part: ``"base"``, the first studies', and
+``"wide"``, which reaches the long horizons and L1 weights PPO's search settled on
+(20 s, 2.0) and beyond, and the bonus inside the tolerance.
+
+Two objectives: ``"envelope"``, the practical envelope itself, and ``"measure"``, the
+degrees of the alpha0 axis from which the flight recovers practically (0.05 deg times
+the grid points of 0.05-38.5 deg that meet the test, islands above a failure
+included). The envelope is all or nothing from trim: an agent that recovers from
+nearly every start but cycles at trim scores 0 there, which leaves a study of agents
+that are all 0 without a gradient; the measure equals the envelope where there are
+no islands and ranks those agents by how much of the stall region they recover.
 """
 
 from __future__ import annotations
@@ -30,23 +40,62 @@ from typing import Any
 from f8stall.compare.tables import csv_text
 from f8stall.compare.zoo import ALGORITHMS, gamma_for, load_hyperparams
 
-__all__ = ["SPACES", "TRIAL_COLUMNS", "run_study", "sample", "trial_score"]
+__all__ = [
+    "OBJECTIVES",
+    "SPACES",
+    "TRIAL_COLUMNS",
+    "WIDTHS",
+    "practical_measure_deg",
+    "run_study",
+    "sample",
+    "trial_score",
+]
 
-HORIZONS_S = (2.0, 5.0, 10.0)
-L1_WEIGHTS = (0.3, 1.0, 3.0)
 NETS = {"small": [64, 64], "medium": [256, 256]}
 
 
-def _common(trial: Any) -> dict[str, Any]:
-    return {
-        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 2e-3, log=True),
-        "horizon_s": trial.suggest_categorical("horizon_s", HORIZONS_S),
-        "l1_weight": trial.suggest_categorical("l1_weight", L1_WEIGHTS),
+class _Width:
+    """The shared part of every algorithm's space: the discount's horizon, the reward
+    variant and the learning rate's range."""
+
+    def __init__(
+        self,
+        horizons_s: tuple[float, ...],
+        l1_weights: tuple[float, ...],
+        learning_rate: tuple[float, float],
+        tolerance_bonuses_per_s: tuple[float, ...] | None,
+    ) -> None:
+        self.horizons_s = horizons_s
+        self.l1_weights = l1_weights
+        self.learning_rate = learning_rate
+        self.tolerance_bonuses_per_s = tolerance_bonuses_per_s
+
+
+WIDTHS = {
+    "base": _Width((2.0, 5.0, 10.0), (0.3, 1.0, 3.0), (1e-4, 2e-3), None),
+    "wide": _Width((5.0, 10.0, 20.0, 40.0), (1.0, 2.0, 4.0), (3e-4, 3e-3), (0.0, 0.02, 0.1)),
+}
+OBJECTIVES = ("envelope", "measure")
+# The top of the stall region the agents train over, and the grid the measure counts.
+MEASURE_TOP_DEG = 38.5
+MEASURE_STEP_DEG = 0.05
+
+
+def _common(trial: Any, width: _Width) -> dict[str, Any]:
+    p = {
+        "learning_rate": trial.suggest_float("learning_rate", *width.learning_rate, log=True),
+        "horizon_s": trial.suggest_categorical("horizon_s", width.horizons_s),
+        "l1_weight": trial.suggest_categorical("l1_weight", width.l1_weights),
     }
+    if width.tolerance_bonuses_per_s is not None:
+        p["tolerance_bonus_per_s"] = trial.suggest_categorical(
+            "tolerance_bonus_per_s", width.tolerance_bonuses_per_s
+        )
+    return p
 
 
-def _ppo(trial: Any) -> dict[str, Any]:
-    p = _common(trial)
+def _ppo(trial: Any, width: _Width) -> dict[str, Any]:
+    p = _common(trial, width)
     p["n_steps"] = trial.suggest_categorical("n_steps", (256, 512, 1024))
     p["batch_size"] = trial.suggest_categorical("batch_size", (64, 256))
     p["ent_coef"] = trial.suggest_categorical("ent_coef", (0.0, 1e-3))
@@ -55,8 +104,8 @@ def _ppo(trial: Any) -> dict[str, Any]:
     return p
 
 
-def _off_policy(trial: Any) -> dict[str, Any]:
-    p = _common(trial)
+def _off_policy(trial: Any, width: _Width) -> dict[str, Any]:
+    p = _common(trial, width)
     p["batch_size"] = trial.suggest_categorical("batch_size", (128, 256))
     p["tau"] = trial.suggest_categorical("tau", (0.005, 0.02))
     p["gradient_steps"] = trial.suggest_categorical("gradient_steps", (1, 2, 4))
@@ -64,29 +113,29 @@ def _off_policy(trial: Any) -> dict[str, Any]:
     return p
 
 
-def _td3(trial: Any) -> dict[str, Any]:
-    p = _off_policy(trial)
+def _td3(trial: Any, width: _Width) -> dict[str, Any]:
+    p = _off_policy(trial, width)
     p["noise_std"] = trial.suggest_categorical("noise_std", (0.1, 0.3))
     return p
 
 
-def _tqc(trial: Any) -> dict[str, Any]:
-    p = _off_policy(trial)
+def _tqc(trial: Any, width: _Width) -> dict[str, Any]:
+    p = _off_policy(trial, width)
     p["top_quantiles_to_drop_per_net"] = trial.suggest_categorical(
         "top_quantiles_to_drop_per_net", (2, 5)
     )
     return p
 
 
-def _crossq(trial: Any) -> dict[str, Any]:
-    p = _common(trial)
+def _crossq(trial: Any, width: _Width) -> dict[str, Any]:
+    p = _common(trial, width)
     p["batch_size"] = trial.suggest_categorical("batch_size", (128, 256))
     p["gradient_steps"] = trial.suggest_categorical("gradient_steps", (1, 2, 4))
     p["net"] = trial.suggest_categorical("net", tuple(NETS))
     return p
 
 
-SPACES: dict[str, Callable[[Any], dict[str, Any]]] = {
+SPACES: dict[str, Callable[[Any, _Width], dict[str, Any]]] = {
     "ppo": _ppo,
     "sac": _off_policy,
     "td3": _td3,
@@ -97,19 +146,33 @@ TRIAL_COLUMNS = (
     "trial",
     "params",
     "objective_practical_deg",
+    "practical_measure_deg",
+    "objective",
     "envelope_strict_deg",
     "envelope_no_departure_deg",
     "env_steps",
     "train_wall_s",
+    "study_s",
     "state",
 )
 
 
-def sample(algo: str, trial: Any) -> dict[str, Any]:
-    return SPACES[algo](trial)
+def sample(algo: str, trial: Any, width: str = "base") -> dict[str, Any]:
+    if width not in WIDTHS:
+        raise ValueError(f"unknown space width {width!r}: known are {sorted(WIDTHS)}")
+    return SPACES[algo](trial, WIDTHS[width])
 
 
-def yaml_params(algo: str, base: dict[str, Any]) -> dict[str, Any]:
+def practical_measure_deg(envelope_deg: float, islands_deg: list[float]) -> float:
+    """0.05 deg times the grid points of 0.05-38.5 deg that meet the practical test:
+    every point up to the envelope, and the islands above it."""
+    top, step = MEASURE_TOP_DEG, MEASURE_STEP_DEG
+    below = math.floor(min(envelope_deg, top) / step + 1e-9)
+    above = sum(1 for a in islands_deg if envelope_deg < a <= top + 1e-9)
+    return round(step * (below + above), 6)
+
+
+def yaml_params(algo: str, base: dict[str, Any], width: str = "base") -> dict[str, Any]:
     """The YAML's own set-up as a point of the algorithm's space: the study's first
     trial, so the search is measured against it."""
     from f8stall.compare.zoo import LinearSchedule, algorithm_kwargs, horizon_for
@@ -128,6 +191,10 @@ def yaml_params(algo: str, base: dict[str, Any]) -> dict[str, Any]:
         "batch_size": kwargs["batch_size"],
         "net": next(k for k, v in NETS.items() if v == list(arch)),
     }
+    if WIDTHS[width].tolerance_bonuses_per_s is not None:
+        params["tolerance_bonus_per_s"] = env_kwargs.get("reward", {}).get(
+            "tolerance_bonus_per_s", 0.0
+        )
     if algo == "ppo":
         params["n_steps"] = kwargs["n_steps"]
         params["ent_coef"] = kwargs["ent_coef"]
@@ -148,6 +215,8 @@ def overrides_for(algo: str, params: dict[str, Any], base: dict[str, Any]) -> di
     env_kwargs = dict(base["env_kwargs"])
     decision_s = 0.01 * int(env_kwargs.get("action_repeat", 1))
     env_kwargs["reward"] = {"l1_weight": params["l1_weight"]}
+    if params.get("tolerance_bonus_per_s"):
+        env_kwargs["reward"]["tolerance_bonus_per_s"] = params["tolerance_bonus_per_s"]
     # A schedule in the YAML (the zoo's "lin_<start>") keeps its form with the new start.
     scheduled = str(base.get("learning_rate", "")).startswith("lin_")
     lr = params["learning_rate"]
@@ -181,15 +250,19 @@ def overrides_for(algo: str, params: dict[str, Any], base: dict[str, Any]) -> di
 
 
 def trial_score(agent_folder: Path) -> dict[str, float]:
-    """The trained agent's three envelopes (deg) on the 0.05 deg grid."""
+    """The trained agent's three envelopes (deg) on the 0.05 deg grid, and the
+    practical measure (deg)."""
     import f8stall
     from f8stall.sb3 import load_agent
 
     agent = load_agent(agent_folder)
-    return {
-        c: f8stall.envelope(agent, env_id=agent.env_id, criterion=c)["alpha0_deg"]
-        for c in ("practical", "strict", "no_departure")
-    }
+    score: dict[str, float] = {}
+    for c in ("practical", "strict", "no_departure"):
+        found = f8stall.envelope(agent, env_id=agent.env_id, criterion=c)
+        score[c] = found["alpha0_deg"]
+        if c == "practical":
+            score["measure"] = practical_measure_deg(found["alpha0_deg"], found["islands_deg"])
+    return score
 
 
 def _trial(
@@ -199,8 +272,10 @@ def _trial(
     out_dir: str,
     hyperparams_dir: str,
     quick: bool,
+    max_minutes: float | None = None,
 ) -> dict[str, Any]:
-    """One trial in a worker: train, score."""
+    """One trial in a worker: train (stopped at ``max_minutes`` of training, if given),
+    score."""
     from f8stall.compare.training import train_one
 
     folder = Path(out_dir) / "trials"
@@ -213,12 +288,15 @@ def _trial(
         progress_bar=False,
         overrides=overrides,
         evaluations=1,
+        max_minutes=max_minutes,
     )
     score = trial_score(folder / algo / f"{algo}-seed{number}")
     return {"record": record, "score": score}
 
 
-def _best_yaml(algo: str, base: dict[str, Any], best: dict[str, Any], row: dict[str, Any]) -> str:
+def _best_yaml(
+    algo: str, base: dict[str, Any], best: dict[str, Any], row: dict[str, Any], csv_path: Path
+) -> str:
     import yaml
 
     entry = {**base, **best}
@@ -226,10 +304,15 @@ def _best_yaml(algo: str, base: dict[str, Any], best: dict[str, Any], row: dict[
     horizon = -decision_s / math.log(entry["gamma"])
     head = (
         f"# {algo.upper()} on F8Stall-v0: the best trial ({row['trial']}) of the study in\n"
-        f"# results/tuning/{algo}.csv, practical envelope {row['objective_practical_deg']} deg.\n"
+        f"# {csv_path.parent.name}/{csv_path.name}, practical envelope "
+        f"{row['objective_practical_deg']} deg, measure {row['practical_measure_deg']} deg.\n"
         f"# gamma = exp(-k dt / horizon_s) = exp(-{decision_s:g} / {horizon:.3g}).\n"
     )
     return head + yaml.safe_dump({"F8Stall-v0": entry}, sort_keys=False)
+
+
+def _objective(score: dict[str, float], objective: str) -> float:
+    return score["practical"] if objective == "envelope" else score["measure"]
 
 
 def run_study(
@@ -242,42 +325,81 @@ def run_study(
     ray_address: str | None = None,
     quick: bool = False,
     budget_fraction: float = 0.4,
+    width: str = "base",
+    objective: str = "envelope",
+    budget_s: float | None = None,
+    resume: bool = False,
+    trial_max_minutes: float | None = None,
 ) -> list[dict[str, Any]]:
     """``trials`` trials of ``algo``, ``workers`` at a time, each trained for
-    ``budget_fraction`` of the YAML's env steps; returns the rows written to
-    ``<out_dir>/<algo>.csv``."""
+    ``budget_fraction`` of the YAML's env steps, over the space of ``width``, scored by
+    ``objective``; with ``budget_s``, no trial starts once that much wall time has
+    passed (the ones running finish), so studies of different algorithms can be given
+    the same time; with ``trial_max_minutes``, a trial's training stops there (its
+    ``env_steps`` say how far it got), so that one costly point of the space cannot
+    take a budget's whole time. Returns the rows written to ``<out_dir>/<algo>.csv``; the CSV and
+    the best trial's YAML are rewritten (whole) after every trial.
+
+    With ``resume``, the trials already in the CSV are told to the sampler again (not
+    trained), the study's clock goes on from the last one's ``study_s``, and the next
+    trial is the one after them. Trial ``k``'s draw comes from a sampler seeded
+    ``seed + k - 1`` over the history of trials ``0..k-1``, so a resumed study draws what
+    the uninterrupted one would have (with one worker: with more, the history at each
+    draw depends on which trials have finished)."""
     import optuna
 
     from f8stall._atomic import write_text_atomically
 
     if algo not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {algo!r}: known are {sorted(ALGORITHMS)}")
+    if width not in WIDTHS:
+        raise ValueError(f"unknown space width {width!r}: known are {sorted(WIDTHS)}")
+    if objective not in OBJECTIVES:
+        raise ValueError(f"unknown objective {objective!r}: known are {list(OBJECTIVES)}")
     if trials < 1 or workers < 1 or not 0 < budget_fraction <= 1:
         raise ValueError(
             f"trials={trials}, workers={workers}, budget_fraction={budget_fraction}: "
             "must be > 0 (the fraction at most 1)"
         )
+    if budget_s is not None and not (math.isfinite(budget_s) and budget_s > 0):
+        raise ValueError(f"budget_s={budget_s!r}: must be a positive number of seconds")
+    if trial_max_minutes is not None and not (
+        math.isfinite(trial_max_minutes) and trial_max_minutes > 0
+    ):
+        raise ValueError(f"trial_max_minutes={trial_max_minutes!r}: must be a positive number")
     base = load_hyperparams(algo, hyperparams_dir)
     steps = max(1, int(base["n_timesteps"] * budget_fraction))
     out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / f"{algo}.csv"
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(
-        direction="maximize", sampler=optuna.samplers.TPESampler(seed=seed, n_startup_trials=4)
-    )
-    # The first trial is the YAML as written (horizons rounded to the space's choices).
-    first = yaml_params(algo, base)
-    first["horizon_s"] = min(HORIZONS_S, key=lambda h: abs(h - first["horizon_s"]))
-    study.enqueue_trial(first)
+    study = optuna.create_study(direction="maximize", sampler=_sampler(seed, 0))
+    rows = _replay(study, algo, width, csv_path) if resume and csv_path.is_file() else []
+    if not rows:
+        # The first trial is the YAML as written (horizons rounded to the space's choices).
+        first = yaml_params(algo, base, width)
+        horizons = WIDTHS[width].horizons_s
+        first["horizon_s"] = min(horizons, key=lambda h: abs(h - first["horizon_s"]))
+        study.enqueue_trial(first)
+    # The study's clock: the time it has run, across resumptions.
+    clock_offset_s = float(rows[-1]["study_s"]) if rows else 0.0
     submit, gather, shutdown = _executor(workers, ray_address)
-    rows: list[dict[str, Any]] = []
     started = time.perf_counter()
+    asked = len(rows)
+
+    def clock_s() -> float:
+        return clock_offset_s + time.perf_counter() - started
+
+    def in_budget() -> bool:
+        # The first trial always runs: a study of none has no best.
+        return budget_s is None or asked == 0 or clock_s() < budget_s
+
     try:
         pending: list[tuple[Any, dict[str, Any], Any]] = []
-        asked = 0
-        while asked < trials or pending:
-            while asked < trials and len(pending) < workers:
+        while (asked < trials and in_budget()) or pending:
+            while asked < trials and len(pending) < workers and in_budget():
+                study.sampler = _sampler(seed, asked)
                 trial = study.ask()
-                params = sample(algo, trial)
+                params = sample(algo, trial, width)
                 overrides = {**overrides_for(algo, params, base), "n_timesteps": steps}
                 job = submit(
                     _trial,
@@ -287,40 +409,99 @@ def run_study(
                     str(out_dir),
                     str(hyperparams_dir),
                     quick,
+                    trial_max_minutes,
                 )
                 pending.append((trial, params, job))
                 asked += 1
             trial, params, job = pending.pop(0)
             result = gather(job)
             score, record = result["score"], result["record"]
-            study.tell(trial, score["practical"])
+            value = _objective(score, objective)
+            study.tell(trial, value)
             rows.append(
                 {
                     "trial": trial.number,
                     "params": json.dumps(params, sort_keys=True),
                     "objective_practical_deg": score["practical"],
+                    "practical_measure_deg": score["measure"],
+                    "objective": value,
                     "envelope_strict_deg": score["strict"],
                     "envelope_no_departure_deg": score["no_departure"],
                     "env_steps": record["env_steps"],
                     "train_wall_s": record["train_wall_s"],
+                    "study_s": round(clock_s(), 2),
                     "state": "complete",
                 }
             )
             rows.sort(key=lambda r: r["trial"])
-            write_text_atomically(out_dir / f"{algo}.csv", csv_text(rows, TRIAL_COLUMNS))
+            write_text_atomically(csv_path, csv_text(rows, TRIAL_COLUMNS))
+            best = max(rows, key=lambda r: (r["objective"], r["envelope_strict_deg"]))
+            best_overrides = overrides_for(algo, json.loads(best["params"]), base)
+            write_text_atomically(
+                out_dir / f"{algo}-best.yml", _best_yaml(algo, base, best_overrides, best, csv_path)
+            )
             print(
-                f"{algo} trial {trial.number}: practical {score['practical']:.2f} deg, "
-                f"strict {score['strict']:.2f} deg, {record['env_steps']} steps "
-                f"({time.perf_counter() - started:.0f} s)",
+                f"{algo} trial {trial.number}: practical {score['practical']:.2f} deg "
+                f"(measure {score['measure']:.2f} deg), strict {score['strict']:.2f} deg, "
+                f"{record['env_steps']} steps ({clock_s():.0f} s)",
                 flush=True,
             )
     finally:
         shutdown()
-    best = max(rows, key=lambda r: (r["objective_practical_deg"], r["envelope_strict_deg"]))
-    best_overrides = overrides_for(algo, json.loads(best["params"]), base)
-    write_text_atomically(
-        out_dir / f"{algo}-best.yml", _best_yaml(algo, base, best_overrides, best)
-    )
+    return rows
+
+
+def _sampler(seed: int, number: int) -> Any:
+    """The sampler that draws trial ``number``: seeded ``seed + number - 1`` (trial 0 is
+    the YAML, enqueued; trial 1's sampler is the study's first, as before resumption
+    existed), so that a draw depends on the seed and the history alone."""
+    import optuna
+
+    return optuna.samplers.TPESampler(seed=seed + max(number - 1, 0), n_startup_trials=4)
+
+
+def _replay(study: Any, algo: str, width: str, csv_path: Path) -> list[dict[str, Any]]:
+    """The CSV's trials told to ``study`` again, in order; returns its rows. A CSV of
+    another space, a gap in its trial numbers or a row without a finished trial is
+    refused, naming it."""
+    import csv
+
+    with csv_path.open(newline="") as f:
+        raw = list(csv.DictReader(f))
+    rows: list[dict[str, Any]] = []
+    elapsed_s = 0.0
+    for k, r in enumerate(raw):
+        where = f"{csv_path}, trial row {k}"
+        try:
+            number = int(r["trial"])
+            params = json.loads(r["params"])
+            value = float(r["objective"] or r["objective_practical_deg"])
+            wall_s = float(r["train_wall_s"])
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"{where}: not a study row ({e})") from None
+        if number != k or r.get("state") != "complete":
+            raise ValueError(f"{where}: trial {number!r}, state {r.get('state')!r}: cannot resume")
+        # Rows written before the study's clock existed: their training times summed.
+        elapsed_s += wall_s
+        study_s = float(r["study_s"]) if r.get("study_s") else elapsed_s
+        study.enqueue_trial(params)
+        trial = study.ask()
+        try:
+            drawn = sample(algo, trial, width)
+        except ValueError as e:  # Optuna's: a value outside the space's choices
+            drawn = {"outside the space": str(e)}
+        if drawn != params:
+            raise ValueError(
+                f"{where}: parameters {params} are not a point of {algo}'s {width!r} space "
+                f"({drawn})"
+            )
+        study.tell(trial, value)
+        rows.append({c: r.get(c, "") for c in TRIAL_COLUMNS} | {"study_s": study_s})
+        for key in ("objective_practical_deg", "practical_measure_deg", "objective"):
+            rows[-1][key] = float(r[key]) if r.get(key) else value
+        for key in ("envelope_strict_deg", "envelope_no_departure_deg", "train_wall_s"):
+            rows[-1][key] = float(r[key])
+        rows[-1]["trial"], rows[-1]["env_steps"] = number, int(r["env_steps"])
     return rows
 
 
