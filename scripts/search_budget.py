@@ -29,7 +29,10 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     args = p.parse_args(argv)
     if not args.tuning.is_dir():
         p.error(f"--tuning {args.tuning}: not a folder")
-    rows = search_budget(args.tuning)
+    try:
+        rows = search_budget(args.tuning)
+    except ValueError as e:
+        p.error(str(e))
     if not rows:
         p.error(f"--tuning {args.tuning}: no study CSV and no hand-runs.csv")
     write_text_atomically(args.tuning / BUDGET, budget_csv(rows))

@@ -16,6 +16,7 @@ copy into scripts/hyperparams/). The library is ``f8stall.compare.tuning``.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -77,10 +78,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error(f"--trials {args.trials} / --workers {args.workers}: must be at least 1")
     if not 0 < args.budget_fraction <= 1:
         p.error(f"--budget-fraction {args.budget_fraction}: must be in (0, 1]")
-    if args.budget_s is not None and not args.budget_s > 0:
-        p.error(f"--budget-s {args.budget_s}: must be a positive number of seconds")
-    if args.trial_max_minutes is not None and not args.trial_max_minutes > 0:
-        p.error(f"--trial-max-minutes {args.trial_max_minutes}: must be a positive number")
+    for flag, v in (("--budget-s", args.budget_s), ("--trial-max-minutes", args.trial_max_minutes)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            p.error(f"{flag} {v}: must be a positive, finite number")
     if args.ray is not None and not args.ray:
         p.error("--ray needs 'local' or an address")
     return args

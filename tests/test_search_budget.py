@@ -98,6 +98,14 @@ def test_the_script_names_a_folder_without_a_study(tmp_path, capsys):
     assert "not a folder" in capsys.readouterr().err
 
 
+def test_the_script_names_a_bad_ledger_without_a_traceback(tmp_path, capsys):
+    (tmp_path / "hand-runs.csv").write_text(f"{HEADER}\nsac,2026,1,inf,true,x\n")
+    with pytest.raises(SystemExit):
+        search_budget.main(["--tuning", str(tmp_path), "--figure", str(tmp_path / "f.png")])
+    assert "line 2: runs 1 and worker_s inf must be finite" in capsys.readouterr().err
+    assert not (tmp_path / "budget.csv").exists()
+
+
 def test_the_committed_ledger_is_the_studies_and_the_hand_runs():
     # results/tuning/budget.csv is what the script computes from the folder as committed.
     tuning = ROOT / "results" / "tuning"

@@ -70,7 +70,7 @@ def _hand_run(path: Path, line: int, raw: Mapping[str, str]) -> dict[str, Any]:
             f"{where}: runs {raw['runs']!r} and worker_s {raw['worker_s']!r} must be numbers"
         ) from None
     if runs < 0 or not (math.isfinite(worker_s) and worker_s >= 0):
-        raise ValueError(f"{where}: runs {runs} and worker_s {worker_s} must be >= 0")
+        raise ValueError(f"{where}: runs {runs} and worker_s {worker_s} must be finite and >= 0")
     if raw["measured"] not in ("true", "false"):
         raise ValueError(f"{where}: measured {raw['measured']!r} must be true or false")
     return {
