@@ -102,6 +102,8 @@ def study_rows(tuning_dir: Path) -> list[dict[str, Any]]:
             {
                 "algorithm": path.stem,
                 "search": f"Optuna, {rel.as_posix()}",
+                # The figure's colour: the study's folder (not a column of budget.csv).
+                "kind": f"Optuna, {(Path('results/tuning') / rel.parent).as_posix()}/",
                 "runs": len(trials),
                 "worker_s": round(worker_s, 2),
                 "measured": True,
@@ -122,6 +124,7 @@ def search_budget(tuning_dir: Path) -> list[dict[str, Any]]:
                 {
                     "algorithm": r["algorithm"],
                     "search": f"by hand, {r['date']}: {r['what']}",
+                    "kind": "by hand",
                     "runs": r["runs"],
                     "worker_s": r["worker_s"],
                     "measured": r["measured"],

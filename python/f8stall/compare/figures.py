@@ -216,15 +216,10 @@ def figure_search_budget(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     ax = fig.subplots()
     palette = matplotlib.colormaps["tab10"]
     left = dict.fromkeys(order, 0.0)
-    # A colour per kind of search: by hand, and each study folder ("Optuna, wide/").
+    # A colour per kind of search: by hand, and each study folder.
     colours: dict[str, Any] = {}
     for r in rows:
-        search = str(r["search"])
-        if search.startswith("Optuna, "):
-            folder = search.removeprefix("Optuna, ").rpartition("/")[0]
-            kind = f"Optuna, results/tuning/{folder + '/' if folder else ''}"
-        else:
-            kind = "by hand"
+        kind = r["kind"]
         colours.setdefault(kind, palette(len(colours) % 10))
         hours = float(r["worker_s"]) / 3600.0
         ax.barh(

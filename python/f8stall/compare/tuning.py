@@ -460,6 +460,15 @@ def _sampler(seed: int, number: int) -> Any:
     return optuna.samplers.TPESampler(seed=seed + max(number - 1, 0), n_startup_trials=4)
 
 
+# The CSV's columns that are not numbers of seconds or degrees.
+_COLUMN_TYPES: dict[str, Callable[[str], Any]] = {
+    "trial": int,
+    "env_steps": int,
+    "params": str,
+    "state": str,
+}
+
+
 def _replay(study: Any, algo: str, width: str, csv_path: Path) -> list[dict[str, Any]]:
     """The CSV's trials told to ``study`` again, in order; returns its rows. A CSV of
     another space, a gap in its trial numbers or a row without a finished trial is
@@ -496,12 +505,10 @@ def _replay(study: Any, algo: str, width: str, csv_path: Path) -> list[dict[str,
                 f"({drawn})"
             )
         study.tell(trial, value)
-        rows.append({c: r.get(c, "") for c in TRIAL_COLUMNS} | {"study_s": study_s})
-        for key in ("objective_practical_deg", "practical_measure_deg", "objective"):
-            rows[-1][key] = float(r[key]) if r.get(key) else value
-        for key in ("envelope_strict_deg", "envelope_no_departure_deg", "train_wall_s"):
-            rows[-1][key] = float(r[key])
-        rows[-1]["trial"], rows[-1]["env_steps"] = number, int(r["env_steps"])
+        # Rows written before the measure and the clock existed lack those columns.
+        typed = {c: _COLUMN_TYPES.get(c, float)(r[c]) for c in TRIAL_COLUMNS if r.get(c)}
+        typed.setdefault("practical_measure_deg", value)
+        rows.append({**typed, "objective": value, "study_s": study_s})
     return rows
 
 
