@@ -40,7 +40,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     totals = totals_s(rows)
     most = max(totals.values())
     for algo, seconds in totals.items():
-        print(f"{algo}: {seconds / 3600:.2f} h ({seconds / most:.0%} of the largest)")
+        short = f", {(most - seconds) / 3600:.2f} h short of it" if seconds < most else ""
+        print(f"{algo}: {seconds / 3600:.2f} h ({seconds / most:.0%} of the largest{short})")
     return totals
 
 

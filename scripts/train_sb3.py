@@ -47,6 +47,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--max-minutes", type=float, default=None, help="wall-clock cap per run (minutes)"
     )
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=None,
+        help="stop each run after this many env steps (its schedules still over the YAML's "
+        "n_timesteps): a tuning trial stopped by its time cap, trained again",
+    )
     p.add_argument("--no-progress-bar", action="store_true")
     args = p.parse_args(argv)
     unknown = [a for a in args.algos if a not in ALGORITHMS]
@@ -60,6 +67,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error(f"--workers {args.workers}: must be at least 1")
     if args.max_minutes is not None and not args.max_minutes > 0:
         p.error(f"--max-minutes {args.max_minutes}: must be > 0")
+    if args.max_steps is not None and args.max_steps < 1:
+        p.error(f"--max-steps {args.max_steps}: must be at least 1")
     if args.ray is not None and not args.ray:
         p.error("--ray needs 'local' or an address")
     for algo in args.algos:
@@ -80,6 +89,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         hyperparams_dir=str(args.hyperparams),
         quick=args.quick,
         max_minutes=args.max_minutes,
+        max_steps=args.max_steps,
         progress_bar=not args.no_progress_bar,
     )
     for r in records:

@@ -321,7 +321,43 @@ def test_a_study_past_its_time_budget_starts_no_more_trials_and_a_trial_stops_at
     # Its training stopped at the trial's cap, short of the quick budget's 600 steps.
     assert 0 < rows[0]["env_steps"] < 600
     assert rows[0]["objective"] == rows[0]["practical_measure_deg"]
-    assert (tmp_path / "sac-best.yml").is_file()
+    best = tmp_path / "sac-best.yml"
+    # The best YAML says how to train the capped trial again.
+    written = best.read_text()
+    assert f"--max-steps {rows[0]['env_steps']} trains it again" in written
+    # A resumption writes it from the CSV, with no trial to run.
+    best.unlink()
+    again = tuning.run_study(
+        "sac",
+        trials=1,
+        out_dir=tmp_path,
+        hyperparams_dir=HYPERPARAMS,
+        workers=1,
+        quick=True,
+        width="wide",
+        objective="measure",
+        resume=True,
+    )
+    assert again == rows and best.read_text() == written
+
+
+@pytest.mark.slow
+def test_a_run_stopped_by_its_step_cap_keeps_the_budgets_schedule(tmp_path):
+    record = training.train_one(
+        "sac", 0, str(tmp_path), str(HYPERPARAMS), quick=True, progress_bar=False, max_steps=300
+    )
+    # Stopped at 300 of the quick budget's 600 steps; the schedules still ran over 600.
+    assert (record["env_steps"], record["budget_steps"], record["max_steps"]) == (300, 600, 300)
+    assert not record["capped_by_wall_clock"]
+    assert (
+        training.read_curve(tmp_path / "sac-seed0" / "learning_curve.csv")[-1]["env_steps"] == 300
+    )
+    from f8stall.sb3 import load_agent
+
+    # Half the schedule left (as of the last step's update, one step of 2 envs before the
+    # end): over a 300-step budget it would be about 0.
+    remaining = load_agent(tmp_path / "sac-seed0").model._current_progress_remaining
+    assert 0.5 <= remaining <= 0.51
 
 
 @pytest.mark.slow

@@ -92,9 +92,14 @@ def train_one(
     env_id: str = "F8Stall-v0",
     overrides: dict[str, Any] | None = None,
     evaluations: int = 20,
+    max_steps: int | None = None,
 ) -> dict[str, Any]:
     """Train ``algo`` with ``seed`` (hyperparameters from ``hyperparams_dir``, then
-    ``overrides``, then the quick budget); returns (and writes) the run's record."""
+    ``overrides``, then the quick budget); returns (and writes) the run's record.
+
+    ``max_minutes`` stops the training at that wall time, ``max_steps`` at that many
+    env steps; either way the schedules still run over the YAML's ``n_timesteps``, so
+    ``max_steps`` set to a capped run's ``env_steps`` trains that run again."""
     import importlib
 
     import torch
@@ -153,7 +158,7 @@ def train_one(
 
     class Progress(BaseCallback):
         """Evaluates every ``every`` env steps (its time kept out of the training
-        time) and stops at the wall-clock cap."""
+        time) and stops at the wall-clock cap or the step cap."""
 
         def __init__(self) -> None:
             super().__init__()
@@ -179,7 +184,7 @@ def train_one(
             if cap is not None and self.train_wall_s() > cap:
                 self.capped = True
                 return False
-            return True
+            return max_steps is None or self.num_timesteps < max_steps
 
     progress = Progress()
     model.learn(total_timesteps=budget, callback=progress, progress_bar=progress_bar)
@@ -196,6 +201,7 @@ def train_one(
             "eval_wall_s": round(progress.eval_s, 2),
             "capped_by_wall_clock": progress.capped,
             "max_minutes": max_minutes,
+            "max_steps": max_steps,
             "final": progress.rows[-1],
             "learning_curve": "learning_curve.csv",
             "torch_threads": 1,

@@ -295,8 +295,14 @@ def _trial(
 
 
 def _best_yaml(
-    algo: str, base: dict[str, Any], best: dict[str, Any], row: dict[str, Any], csv_path: Path
+    algo: str,
+    base: dict[str, Any],
+    best: dict[str, Any],
+    row: dict[str, Any],
+    csv_path: Path,
+    steps: int,
 ) -> str:
+    """The zoo's YAML of the ``best`` trial (its ``row``), whose budget was ``steps``."""
     import yaml
 
     entry = {**base, **best}
@@ -308,6 +314,14 @@ def _best_yaml(
         f"{row['objective_practical_deg']} deg, measure {row['practical_measure_deg']} deg.\n"
         f"# gamma = exp(-k dt / horizon_s) = exp(-{decision_s:g} / {horizon:.3g}).\n"
     )
+    if int(row["env_steps"]) < steps:
+        # Stopped by the trial's time cap: the schedules ran over `steps`, not over what
+        # was trained, so a replay stops by count.
+        head += (
+            f"# The trial stopped at its time cap after {row['env_steps']} of {steps} env steps:\n"
+            f"# with n_timesteps {steps}, scripts/train_sb3.py --max-steps {row['env_steps']} "
+            "trains it again.\n"
+        )
     return head + yaml.safe_dump({"F8Stall-v0": entry}, sort_keys=False)
 
 
@@ -389,6 +403,18 @@ def run_study(
     def clock_s() -> float:
         return clock_offset_s + time.perf_counter() - started
 
+    def write_best() -> None:
+        best = max(rows, key=lambda r: (r["objective"], r["envelope_strict_deg"]))
+        best_overrides = overrides_for(algo, json.loads(best["params"]), base)
+        write_text_atomically(
+            out_dir / f"{algo}-best.yml",
+            _best_yaml(algo, base, best_overrides, best, csv_path, steps),
+        )
+
+    if rows:
+        # A resumed study's best YAML is written from its CSV first, trials or none.
+        write_best()
+
     def in_budget() -> bool:
         # The first trial always runs: a study of none has no best.
         return budget_s is None or asked == 0 or clock_s() < budget_s
@@ -413,6 +439,12 @@ def run_study(
                 )
                 pending.append((trial, params, job))
                 asked += 1
+                # A trial can take the better part of an hour: say what is training.
+                print(
+                    f"{algo} trial {trial.number} started at {clock_s():.0f} s of the study: "
+                    f"{json.dumps(params, sort_keys=True)}",
+                    flush=True,
+                )
             trial, params, job = pending.pop(0)
             result = gather(job)
             score, record = result["score"], result["record"]
@@ -435,15 +467,12 @@ def run_study(
             )
             rows.sort(key=lambda r: r["trial"])
             write_text_atomically(csv_path, csv_text(rows, TRIAL_COLUMNS))
-            best = max(rows, key=lambda r: (r["objective"], r["envelope_strict_deg"]))
-            best_overrides = overrides_for(algo, json.loads(best["params"]), base)
-            write_text_atomically(
-                out_dir / f"{algo}-best.yml", _best_yaml(algo, base, best_overrides, best, csv_path)
-            )
+            write_best()
             print(
                 f"{algo} trial {trial.number}: practical {score['practical']:.2f} deg "
                 f"(measure {score['measure']:.2f} deg), strict {score['strict']:.2f} deg, "
-                f"{record['env_steps']} steps ({clock_s():.0f} s)",
+                f"{record['env_steps']} steps in {record['train_wall_s']:.0f} s of training "
+                f"(study clock {clock_s():.0f} s)",
                 flush=True,
             )
     finally:
