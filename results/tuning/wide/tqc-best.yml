@@ -1,6 +1,8 @@
 # TQC on F8Stall-v0: the best trial (1) of the study in
 # wide/tqc.csv, practical envelope 37.95 deg, measure 37.95 deg.
 # gamma = exp(-k dt / horizon_s) = exp(-0.05 / 5).
+# The trial stopped at its time cap after 70436 of 200000 env steps:
+# with n_timesteps 200000, scripts/train_sb3.py --max-steps 70436 trains it again.
 F8Stall-v0:
   n_envs: 4
   n_timesteps: 200000
