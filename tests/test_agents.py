@@ -304,18 +304,15 @@ def test_a_resumed_study_draws_and_scores_what_the_uninterrupted_one_does(tmp_pa
 def test_a_study_past_its_time_budget_starts_no_more_trials_and_a_trial_stops_at_its_cap(
     tmp_path,
 ):
-    rows = tuning.run_study(
-        "sac",
-        trials=3,
+    wide = dict(
         out_dir=tmp_path,
         hyperparams_dir=HYPERPARAMS,
         workers=1,
         quick=True,
         width="wide",
         objective="measure",
-        budget_s=1e-6,
-        trial_max_minutes=1e-4,
     )
+    rows = tuning.run_study("sac", trials=3, budget_s=1e-6, trial_max_minutes=1e-4, **wide)
     # The first trial always runs; after it the budget is spent.
     assert [r["trial"] for r in rows] == [0]
     # Its training stopped at the trial's cap, short of the quick budget's 600 steps.
@@ -327,17 +324,7 @@ def test_a_study_past_its_time_budget_starts_no_more_trials_and_a_trial_stops_at
     assert f"--max-steps {rows[0]['env_steps']} trains it again" in written
     # A resumption writes it from the CSV, with no trial to run.
     best.unlink()
-    again = tuning.run_study(
-        "sac",
-        trials=1,
-        out_dir=tmp_path,
-        hyperparams_dir=HYPERPARAMS,
-        workers=1,
-        quick=True,
-        width="wide",
-        objective="measure",
-        resume=True,
-    )
+    again = tuning.run_study("sac", trials=1, resume=True, **wide)
     assert again == rows and best.read_text() == written
 
 
