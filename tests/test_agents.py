@@ -319,9 +319,14 @@ def test_a_study_past_its_time_budget_starts_no_more_trials_and_a_trial_stops_at
     assert 0 < rows[0]["env_steps"] < 600
     assert rows[0]["objective"] == rows[0]["practical_measure_deg"]
     best = tmp_path / "sac-best.yml"
-    # The best YAML says how to train the capped trial again.
+    # The best YAML trains the capped trial again: its callback stops at the trial's steps.
     written = best.read_text()
-    assert f"--max-steps {rows[0]['env_steps']} trains it again" in written
+    import yaml
+
+    entry = yaml.safe_load(written)["F8Stall-v0"]
+    stop = {"f8stall.sb3.StopAtEnvSteps": {"max_steps": rows[0]["env_steps"]}}
+    assert entry["callback"] == [stop]
+    assert f"--max-steps {rows[0]['env_steps']} does" in written
     # A resumption writes it from the CSV, with no trial to run.
     best.unlink()
     again = tuning.run_study("sac", trials=1, resume=True, **wide)
@@ -345,6 +350,60 @@ def test_a_run_stopped_by_its_step_cap_keeps_the_budgets_schedule(tmp_path):
     # end): over a 300-step budget it would be about 0.
     remaining = load_agent(tmp_path / "sac-seed0").model._current_progress_remaining
     assert 0.5 <= remaining <= 0.51
+
+
+@pytest.mark.slow
+def test_the_yamls_stop_callback_trains_what_the_step_cap_does(tmp_path):
+    import torch
+    import yaml
+
+    from f8stall.sb3 import load_agent
+
+    table = yaml.safe_load((HYPERPARAMS / "sac.yml").read_text())
+    table["F8Stall-v0"]["callback"] = [{"f8stall.sb3.StopAtEnvSteps": {"max_steps": 300}}]
+    (tmp_path / "hp").mkdir()
+    (tmp_path / "hp" / "sac.yml").write_text(yaml.safe_dump(table))
+    quick = dict(quick=True, progress_bar=False)
+    by_flag = training.train_one(
+        "sac", 0, str(tmp_path / "flag"), str(HYPERPARAMS), **quick, max_steps=300
+    )
+    by_yaml = training.train_one("sac", 0, str(tmp_path / "yaml"), str(tmp_path / "hp"), **quick)
+    assert by_flag["env_steps"] == by_yaml["env_steps"] == 300
+    a = load_agent(tmp_path / "flag" / "sac-seed0").model.policy.state_dict()
+    b = load_agent(tmp_path / "yaml" / "sac-seed0").model.policy.state_dict()
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize(
+    ("callback", "named"),
+    [
+        (3, "callback=3"),
+        ([{"f8stall.sb3.StopAtEnvSteps": 5}], "callback={'f8stall.sb3.StopAtEnvSteps': 5}"),
+        ("StopAtEnvSteps", "callback='StopAtEnvSteps'"),
+    ],
+)
+def test_a_malformed_callback_entry_is_refused_by_name(tmp_path, callback, named):
+    import yaml
+
+    table = yaml.safe_load((HYPERPARAMS / "tqc.yml").read_text())
+    table["F8Stall-v0"]["callback"] = callback
+    (tmp_path / "tqc.yml").write_text(yaml.safe_dump(table))
+    with pytest.raises(ValueError, match=re.escape(named)):
+        zoo.load_hyperparams("tqc", tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("entry", "named"),
+    [
+        ("f8stall.sb3.NoSuchCallback", "'f8stall.sb3.NoSuchCallback': no such class"),
+        ("f8stall.sb3.Agent", "'f8stall.sb3.Agent': not a stable-baselines3 BaseCallback"),
+        ({"f8stall.sb3.StopAtEnvSteps": {"max_steps": 0}}, "max_steps=0 must be an integer"),
+        ({"f8stall.sb3.StopAtEnvSteps": {"steps": 5}}, "with {'steps': 5}"),
+    ],
+)
+def test_a_callback_that_cannot_be_made_is_refused_by_name(entry, named):
+    with pytest.raises(ValueError, match=re.escape(named)):
+        zoo.callbacks({"callback": [entry]})
 
 
 @pytest.mark.slow

@@ -36,6 +36,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnv,
     VecEnvIndices,
@@ -197,6 +198,33 @@ def _scalar(value: Any) -> Any:
 
 
 # ---------------------------------------------------------------------------------------
+# Training callbacks that a YAML can name (the zoo's ``callback:`` key)
+# ---------------------------------------------------------------------------------------
+class StopAtEnvSteps(BaseCallback):
+    """Stops training once ``max_steps`` env steps are done, while the schedules
+    (``lin_<value>``) still run over the ``total_timesteps`` given to ``learn``.
+
+    A tuning trial stopped by its time cap is trained again exactly with it: the YAML
+    keeps the trial's ``n_timesteps`` and names this callback with the trial's steps,
+
+    ```yaml
+    callback:
+      - f8stall.sb3.StopAtEnvSteps: {max_steps: 70436}
+    ```
+
+    which ``scripts/train_sb3.py`` and ``python -m rl_zoo3.train`` both read."""
+
+    def __init__(self, max_steps: int, verbose: int = 0) -> None:
+        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+            raise ValueError(f"StopAtEnvSteps: max_steps={max_steps!r} must be an integer >= 1")
+        super().__init__(verbose)
+        self.max_steps = max_steps
+
+    def _on_step(self) -> bool:
+        return self.num_timesteps < self.max_steps
+
+
+# ---------------------------------------------------------------------------------------
 # Trained agents on disk: results/agents/<algo>-seed<k>/
 # ---------------------------------------------------------------------------------------
 AGENT_FORMAT = "f8stall-sb3-agent/1"
@@ -330,4 +358,11 @@ def _get(record: Any, key: str) -> Any:
     return record.get(key) if isinstance(record, dict) else None
 
 
-__all__ = ["ALGORITHMS", "Agent", "F8StallSB3VecEnv", "load_agent", "save_agent"]
+__all__ = [
+    "ALGORITHMS",
+    "Agent",
+    "F8StallSB3VecEnv",
+    "StopAtEnvSteps",
+    "load_agent",
+    "save_agent",
+]

@@ -5,25 +5,28 @@
 # the whole stall region (alpha0 10-38.5 deg), the L1 reward variant, observations and
 # rewards normalised (VecNormalize; f8stall.sb3.load_agent puts the statistics inside
 # the agent). Scores are always the paper's J and the envelopes.
-# Four plants step at once, one gradient step per step (an update per four
-# transitions: what the 2-core budget affords; the tuning tries 1, 2 and 4). gamma = exp(-k dt / horizon_s) = exp(-0.05 / 5) = 0.99005: a 5 s horizon.
+# Trial 2 of the wide study (results/tuning/wide/td3.csv; its trial 1 scored 0.1 deg
+# more on 6.9 times the training time): 256 x 256 networks, one gradient step per
+# vector step of four plants, l1_weight 4 with a bonus of 0.02 per second inside the
+# band, exploration noise 0.3, batch 128, the learning rate annealed to 0 from 7.84e-4.
+# gamma = exp(-k dt / horizon_s) = exp(-0.05 / 5) = 0.99005: a 5 s horizon.
 F8Stall-v0:
   n_envs: 4
-  n_timesteps: !!float 1e5
+  n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
   env_kwargs:
     action_repeat: 5
     initial_state: {alpha_deg: [10.0, 38.5]}
-    reward: {l1_weight: 1.0}
+    reward: {l1_weight: 4.0, tolerance_bonus_per_s: 0.02}
   normalize: "{'norm_obs': True, 'norm_reward': True}"
-  learning_rate: !!float 1e-3
-  buffer_size: 300000
-  batch_size: 256
+  learning_rate: lin_0.000783688
+  buffer_size: 1000000
+  batch_size: 128
   learning_starts: 2000
   gamma: 0.99005
   train_freq: 1
   gradient_steps: 1
   tau: 0.005
   noise_type: 'normal'
-  noise_std: 0.1
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  noise_std: 0.3
+  policy_kwargs: "dict(net_arch=[256, 256])"

@@ -25,7 +25,14 @@ from pathlib import Path
 from typing import Any
 
 from f8stall.compare.tables import csv_text
-from f8stall.compare.zoo import ALGORITHMS, QUICK, algorithm_kwargs, literal, load_hyperparams
+from f8stall.compare.zoo import (
+    ALGORITHMS,
+    QUICK,
+    algorithm_kwargs,
+    callbacks,
+    literal,
+    load_hyperparams,
+)
 
 __all__ = [
     "CURVE_COLUMNS",
@@ -117,6 +124,9 @@ def train_one(
     hp.update(overrides or {})
     if quick:
         hp.update(QUICK[algo])
+    # The YAML's own callbacks (the zoo's `callback:` key), made before any work so that
+    # a bad one fails first; they run beside the learning curve's.
+    named = callbacks(hp)
     folder = agent_dir(out_dir, algo, seed)
     folder.mkdir(parents=True, exist_ok=True)
 
@@ -187,7 +197,7 @@ def train_one(
             return max_steps is None or self.num_timesteps < max_steps
 
     progress = Progress()
-    model.learn(total_timesteps=budget, callback=progress, progress_bar=progress_bar)
+    model.learn(total_timesteps=budget, callback=[progress, *named], progress_bar=progress_bar)
     if not progress.rows or progress.rows[-1]["env_steps"] < model.num_timesteps:
         progress.log()
     wall_s = progress.train_wall_s()

@@ -317,10 +317,12 @@ def _best_yaml(
     if int(row["env_steps"]) < steps:
         # Stopped by the trial's time cap: the schedules ran over `steps`, not over what
         # was trained, so a replay stops by count.
+        entry["callback"] = [{"f8stall.sb3.StopAtEnvSteps": {"max_steps": int(row["env_steps"])}}]
         head += (
             f"# The trial stopped at its time cap after {row['env_steps']} of {steps} env steps:\n"
-            f"# with n_timesteps {steps}, scripts/train_sb3.py --max-steps {row['env_steps']} "
-            "trains it again.\n"
+            f"# the callback stops a run there with the schedules over n_timesteps {steps}, so\n"
+            "# this file trains the trial again (as scripts/train_sb3.py --max-steps "
+            f"{row['env_steps']} does).\n"
         )
     return head + yaml.safe_dump({"F8Stall-v0": entry}, sort_keys=False)
 

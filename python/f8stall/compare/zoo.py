@@ -27,6 +27,7 @@ __all__ = [
     "QUICK",
     "ZOO_KEYS",
     "algorithm_kwargs",
+    "callbacks",
     "gamma_for",
     "horizon_for",
     "linear_schedule",
@@ -36,7 +37,16 @@ __all__ = [
 
 
 # Keys of the zoo's format that are not keyword arguments of the algorithm.
-ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "noise_type", "noise_std")
+ZOO_KEYS = (
+    "n_envs",
+    "n_timesteps",
+    "policy",
+    "normalize",
+    "env_kwargs",
+    "noise_type",
+    "noise_std",
+    "callback",
+)
 # --quick: the same pipeline on a budget a CI machine runs in seconds.
 _OFF_POLICY_QUICK = {"n_envs": 2, "n_timesteps": 600, "learning_starts": 200, "batch_size": 64}
 QUICK: dict[str, dict[str, Any]] = {
@@ -91,7 +101,54 @@ def load_hyperparams(algo: str, directory: Path, env_id: str = "F8Stall-v0") -> 
     if not isinstance(env_kwargs, dict):
         raise ValueError(f"{path}: env_kwargs={env_kwargs!r} must be a mapping")
     hp["env_kwargs"] = env_kwargs
+    try:
+        _callback_entries(hp.get("callback"))
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
     return hp
+
+
+def _callback_entries(value: Any) -> list[tuple[str, dict[str, Any]]]:
+    """The zoo's ``callback:`` forms (a class path, ``{path: {kwargs}}``, or a list of
+    those) as ``(class path, kwargs)`` pairs."""
+    if value is None:
+        return []
+    entries = []
+    for item in value if isinstance(value, list) else [value]:
+        if isinstance(item, str):
+            name, kwargs = item, {}
+        elif isinstance(item, dict) and len(item) == 1:
+            name, kwargs = next(iter(item.items()))
+            kwargs = {} if kwargs is None else kwargs
+        else:
+            raise ValueError(f"callback={item!r}: a class path or {{class path: {{kwargs}}}}")
+        if not isinstance(name, str) or "." not in name or not isinstance(kwargs, dict):
+            raise ValueError(f"callback={item!r}: a class path or {{class path: {{kwargs}}}}")
+        entries.append((name, kwargs))
+    return entries
+
+
+def callbacks(hp: dict[str, Any]) -> list[Any]:
+    """The callbacks an entry's ``callback:`` key names, made as the zoo makes them
+    (``module.Class(**kwargs)``), for ``learn``."""
+    import importlib
+
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    made = []
+    for name, kwargs in _callback_entries(hp.get("callback")):
+        module, _, cls_name = name.rpartition(".")
+        try:
+            cls = getattr(importlib.import_module(module), cls_name)
+        except (ImportError, AttributeError):
+            raise ValueError(f"callback {name!r}: no such class") from None
+        if not (isinstance(cls, type) and issubclass(cls, BaseCallback)):
+            raise ValueError(f"callback {name!r}: not a stable-baselines3 BaseCallback")
+        try:
+            made.append(cls(**kwargs))
+        except TypeError as e:
+            raise ValueError(f"callback {name!r} with {kwargs!r}: {e}") from None
+    return made
 
 
 def literal(text: Any, what: str) -> Any:
