@@ -487,3 +487,24 @@ def test_the_summary_takes_medians_over_seeds_and_leaves_diverged_flights_out():
     # Medians: strict 30, practical 36; J over the two seeds that did not diverge: 0.16.
     assert line.split(" | ")[1:8] == ["3", "30.00", "36.00", "36.00", "0.1600", "1.600", "100"]
     assert "| gj3 | 1 | 27.12 | 27.20 | 27.20 | - | - |" in md
+
+
+def test_the_best_yaml_names_the_algorithm_as_the_tables_do_and_stops_a_capped_trial():
+    import yaml
+
+    base = zoo.load_hyperparams("crossq", HYPERPARAMS)
+    row = {
+        "trial": 3,
+        "objective_practical_deg": 0.0,
+        "practical_measure_deg": 1.5,
+        "env_steps": 4004,
+    }
+    text = tuning._best_yaml("crossq", base, {}, row, Path("wide/crossq.csv"), 8000)
+    assert text.startswith("# CrossQ on F8Stall-v0: the best trial (3) of the study in\n")
+    entry = yaml.safe_load(text)["F8Stall-v0"]
+    assert entry["callback"] == [{"f8stall.sb3.StopAtEnvSteps": {"max_steps": 4004}}]
+    # The file trains the trial again: the zoo's loader reads it, callback and all.
+    assert zoo.callbacks(entry)[0].max_steps == 4004
+    # A trial that ran its steps needs no callback.
+    whole = tuning._best_yaml("crossq", base, {}, {**row, "env_steps": 8000}, Path("c.csv"), 8000)
+    assert "callback" not in yaml.safe_load(whole)["F8Stall-v0"]

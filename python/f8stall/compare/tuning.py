@@ -305,11 +305,14 @@ def _best_yaml(
     """The zoo's YAML of the ``best`` trial (its ``row``), whose budget was ``steps``."""
     import yaml
 
+    from f8stall.compare.controllers import DISPLAY_NAMES
+
     entry = {**base, **best}
     decision_s = 0.01 * int(entry["env_kwargs"].get("action_repeat", 1))
     horizon = -decision_s / math.log(entry["gamma"])
+    name = DISPLAY_NAMES.get(algo, algo.upper())
     head = (
-        f"# {algo.upper()} on F8Stall-v0: the best trial ({row['trial']}) of the study in\n"
+        f"# {name} on F8Stall-v0: the best trial ({row['trial']}) of the study in\n"
         f"# {csv_path.parent.name}/{csv_path.name}, practical envelope "
         f"{row['objective_practical_deg']} deg, measure {row['practical_measure_deg']} deg.\n"
         f"# gamma = exp(-k dt / horizon_s) = exp(-{decision_s:g} / {horizon:.3g}).\n"
