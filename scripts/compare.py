@@ -29,6 +29,8 @@ import report
 import train_sb3
 from common import PAPER_ALPHA0_DEG, ROOT, write_json_atomically, write_text_atomically
 
+from f8stall.compare.training import longest_first
+
 # --quick: the adaptive critic's configuration cut to two small cycles.
 AC_QUICK_CONFIG = """\
 [sampling]
@@ -125,8 +127,11 @@ def main(argv: list[str] | None = None) -> None:
     # 2. The stable-baselines3 agents.
     t0 = time.perf_counter()
     agents = out / "agents"
+    # The runs that took longest in the committed run start first (TQC's three take
+    # half the training), so the two workers end together.
+    jobs = [(a, s) for a in args.algos for s in args.seeds]
     train_sb3.run_all(
-        [(a, s) for a in args.algos for s in args.seeds],
+        jobs if args.quick else longest_first(jobs, ROOT / "results" / "agents"),
         ray_address=args.ray,
         workers=args.workers,
         out_dir=str(agents),

@@ -508,3 +508,22 @@ def test_the_best_yaml_names_the_algorithm_as_the_tables_do_and_stops_a_capped_t
     # A trial that ran its steps needs no callback.
     whole = tuning._best_yaml("crossq", base, {}, {**row, "env_steps": 8000}, Path("c.csv"), 8000)
     assert "callback" not in yaml.safe_load(whole)["F8Stall-v0"]
+
+
+def test_the_longest_recorded_runs_start_first_and_unrecorded_ones_before_them(tmp_path):
+    for (algo, seed), wall_s in {("ppo", 0): 160.0, ("tqc", 0): 1950.0, ("td3", 0): 550.0}.items():
+        folder = training.agent_dir(tmp_path, algo, seed)
+        folder.mkdir()
+        (folder / "agent.json").write_text(json.dumps({"train_wall_s": wall_s}))
+    broken = training.agent_dir(tmp_path, "sac", 0)
+    broken.mkdir()
+    (broken / "agent.json").write_text("{not json")
+    jobs = [("ppo", 0), ("sac", 0), ("td3", 0), ("tqc", 0), ("crossq", 0)]
+    # sac's record is unreadable and crossq has none: both count as the longest, in order.
+    assert training.longest_first(jobs, tmp_path) == [
+        ("sac", 0),
+        ("crossq", 0),
+        ("tqc", 0),
+        ("td3", 0),
+        ("ppo", 0),
+    ]

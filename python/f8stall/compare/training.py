@@ -15,6 +15,7 @@ three criteria, never on the training reward). It leaves, under ``<out>/<algo>-s
 from __future__ import annotations
 
 import csv
+import json
 import math
 import os
 import time
@@ -38,6 +39,7 @@ __all__ = [
     "CURVE_COLUMNS",
     "EVAL_ALPHA0_DEG",
     "agent_dir",
+    "longest_first",
     "read_curve",
     "run_all",
     "success_rates",
@@ -225,6 +227,22 @@ def train_one(
 
 def _plain(v: Any) -> bool:
     return isinstance(v, (int, float, str, bool, dict, list)) or v is None
+
+
+def longest_first(jobs: Sequence[tuple[str, int]], recorded: Path | str) -> list[tuple[str, int]]:
+    """``jobs`` with the longest first, by each run's ``train_wall_s`` in the agents
+    under ``recorded`` (an earlier run's folder), so that a pool's workers finish
+    together rather than one waiting on the last long run. A job with no record there
+    counts as the longest; ties keep their order."""
+
+    def wall_s(job: tuple[str, int]) -> float:
+        try:
+            record = json.loads((agent_dir(recorded, *job) / "agent.json").read_text())
+            return float(record["train_wall_s"])
+        except (OSError, ValueError, KeyError, TypeError):
+            return math.inf
+
+    return sorted(jobs, key=wall_s, reverse=True)
 
 
 def run_all(

@@ -1,4 +1,4 @@
-# CROSSQ on F8Stall-v0: the best trial (0) of the study in
+# CrossQ on F8Stall-v0: the best trial (0) of the study in
 # wide/crossq.csv, practical envelope 0.0 deg, measure 0.0 deg.
 # gamma = exp(-k dt / horizon_s) = exp(-0.05 / 20).
 F8Stall-v0:

@@ -2,7 +2,8 @@
 # wide/tqc.csv, practical envelope 37.95 deg, measure 37.95 deg.
 # gamma = exp(-k dt / horizon_s) = exp(-0.05 / 5).
 # The trial stopped at its time cap after 70436 of 200000 env steps:
-# with n_timesteps 200000, scripts/train_sb3.py --max-steps 70436 trains it again.
+# the callback stops a run there with the schedules over n_timesteps 200000, so
+# this file trains the trial again (as scripts/train_sb3.py --max-steps 70436 does).
 F8Stall-v0:
   n_envs: 4
   n_timesteps: 200000
@@ -27,3 +28,6 @@ F8Stall-v0:
   ent_coef: auto
   top_quantiles_to_drop_per_net: 2
   policy_kwargs: dict(net_arch=[256, 256], n_quantiles=25, n_critics=2)
+  callback:
+  - f8stall.sb3.StopAtEnvSteps:
+      max_steps: 70436
