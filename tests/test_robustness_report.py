@@ -200,6 +200,12 @@ def test_merge_rows_replaces_in_place_and_adds_in_the_report_s_order():
         merged,
     )
     assert list(detail) == [r["controller"] for r in merged]
+    # New agents whose best is another seed: that seed's rows replace the old seed's.
+    reseeded = merge_rows(merged, [_row("PPO seed 0", "ppo", "R", "practical", 37.5)])
+    assert [r["controller"] for r in reseeded] == [r["controller"] for r in merged[:3]] + [
+        "PPO seed 0",
+        "optimal open loop",
+    ]
     assert detail["3rd order"]["R"] == {
         "practical": {"envelopes_deg": [1.0]},
         "no_departure": {"envelopes_deg": [2.0]},

@@ -261,12 +261,15 @@ def _rank(algorithm: str) -> int:
 
 
 def merge_rows(existing: Sequence[Row], new: Sequence[Row]) -> list[Row]:
-    """``existing`` with each row of ``new`` in place of the one of the same controller,
+    """``existing`` with each row of ``new`` in place of the one of the same algorithm,
     spec and criterion (or added), the controllers in the report's order
-    (``ALGORITHM_ORDER``, then the open loop), each one's rows as they were made."""
+    (``ALGORITHM_ORDER``, then the open loop), each one's rows as they were made. The
+    report flies one controller per algorithm (an SB3 algorithm's best agent), so a
+    row of another seed of the same algorithm is replaced too: the best agent of new
+    agents may be another seed."""
 
     def key(r: Row) -> tuple[str, str, str]:
-        return (r["controller"], r["env_id"], r["criterion"])
+        return (r["algorithm"], r["env_id"], r["criterion"])
 
     replaced = {key(r): r for r in new}
     merged = [replaced.pop(key(r), r) for r in existing]
