@@ -44,7 +44,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--workers", type=int, default=2, help="trials at a time")
     p.add_argument("--ray", metavar="ADDRESS", default=None, help="'local' or a cluster address")
     p.add_argument(
-        "--width", choices=sorted(WIDTHS), default="base", help="the space's shared part"
+        "--width",
+        choices=sorted(WIDTHS),
+        default="wide",
+        help="the space's shared part (base: the first study's, where today's PPO, TD3 and "
+        "TQC YAMLs are not points)",
     )
     p.add_argument(
         "--objective",

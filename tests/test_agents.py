@@ -415,6 +415,7 @@ def test_a_quick_study_writes_its_trials_and_best_yaml(tmp_path):
         hyperparams_dir=HYPERPARAMS,
         workers=1,
         quick=True,
+        width="wide",
     )
     assert [r["trial"] for r in rows] == [0, 1]
     text = (tmp_path / "td3.csv").read_text().splitlines()
@@ -527,3 +528,12 @@ def test_the_longest_recorded_runs_start_first_and_unrecorded_ones_before_them(t
         ("td3", 0),
         ("ppo", 0),
     ]
+
+
+def test_a_study_whose_yaml_is_not_a_point_of_its_space_is_refused_by_name(tmp_path):
+    # TD3's YAML takes l1_weight 4, which the base space does not have.
+    with pytest.raises(ValueError, match=re.escape("l1_weight=4.0 is not one of (0.3, 1.0, 3.0)")):
+        tuning.run_study(
+            "td3", trials=1, out_dir=tmp_path, hyperparams_dir=HYPERPARAMS, width="base"
+        )
+    assert not (tmp_path / "td3.csv").exists()

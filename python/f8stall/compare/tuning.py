@@ -330,6 +330,29 @@ def _best_yaml(
     return head + yaml.safe_dump({"F8Stall-v0": entry}, sort_keys=False)
 
 
+def _check_in_space(algo: str, params: dict[str, Any], width: str, path: Path) -> None:
+    """The YAML as written must be a point of the space: it is the study's trial 0."""
+
+    class Point:
+        def suggest_categorical(self, name: str, choices: tuple[Any, ...]) -> Any:
+            if params[name] not in choices:
+                raise ValueError(f"{name}={params[name]!r} is not one of {choices}")
+            return params[name]
+
+        def suggest_float(self, name: str, low: float, high: float, log: bool = False) -> Any:
+            if not low <= params[name] <= high:
+                raise ValueError(f"{name}={params[name]!r} is outside [{low:g}, {high:g}]")
+            return params[name]
+
+    try:
+        sample(algo, Point(), width)
+    except ValueError as e:
+        raise ValueError(
+            f"{path}: the YAML as written is not a point of the {width!r} space ({e}); "
+            f"known widths: {sorted(WIDTHS)}"
+        ) from None
+
+
 def _objective(score: dict[str, float], objective: str) -> float:
     return score["practical"] if objective == "envelope" else score["measure"]
 
@@ -398,6 +421,7 @@ def run_study(
         first = yaml_params(algo, base, width)
         horizons = WIDTHS[width].horizons_s
         first["horizon_s"] = min(horizons, key=lambda h: abs(h - first["horizon_s"]))
+        _check_in_space(algo, first, width, Path(hyperparams_dir) / f"{algo}.yml")
         study.enqueue_trial(first)
     # The study's clock: the time it has run, across resumptions.
     clock_offset_s = float(rows[-1]["study_s"]) if rows else 0.0
