@@ -118,7 +118,7 @@ def train_one(
 
     import f8stall
     from f8stall._atomic import write_text_atomically
-    from f8stall.sb3 import Agent, F8StallSB3VecEnv, save_agent
+    from f8stall.sb3 import Agent, F8StallSB3VecEnv, StopAtEnvSteps, save_agent
 
     # One thread per run: the runs themselves are the parallelism.
     torch.set_num_threads(1)
@@ -129,6 +129,9 @@ def train_one(
     # The YAML's own callbacks (the zoo's `callback:` key), made before any work so that
     # a bad one fails first; they run beside the learning curve's.
     named = callbacks(hp)
+    if max_steps is not None:
+        # The step cap is the YAML's stop callback, given on the command line.
+        named.append(StopAtEnvSteps(max_steps))
     folder = agent_dir(out_dir, algo, seed)
     folder.mkdir(parents=True, exist_ok=True)
 
@@ -170,7 +173,7 @@ def train_one(
 
     class Progress(BaseCallback):
         """Evaluates every ``every`` env steps (its time kept out of the training
-        time) and stops at the wall-clock cap or the step cap."""
+        time) and stops at the wall-clock cap."""
 
         def __init__(self) -> None:
             super().__init__()
@@ -196,7 +199,7 @@ def train_one(
             if cap is not None and self.train_wall_s() > cap:
                 self.capped = True
                 return False
-            return max_steps is None or self.num_timesteps < max_steps
+            return True
 
     progress = Progress()
     model.learn(total_timesteps=budget, callback=[progress, *named], progress_bar=progress_bar)
