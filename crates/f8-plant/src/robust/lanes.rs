@@ -7,6 +7,11 @@
 //!
 //! The random draws stay outside: `World::prepare` per plant before the pass,
 //! `World::record` after it.
+//!
+//! While every plant flies the nominal coefficients (a spec without `[uncertainty]`,
+//! such as `F8StallFault-v0`) the pass reads them as the model's constants, as the
+//! nominal kernel does, rather than 17 columns of copies: the same values, so the same
+//! bits, without the loads.
 
 use crate::batch::{Batch, BatchOutputs};
 use crate::elevator::Lag;
@@ -22,7 +27,8 @@ const COEFFICIENTS: usize = 17;
 
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct DrawnLanes {
-    /// Coefficient k (in `Coefficients::named`'s order) of plant i at `k * n + i`.
+    /// Coefficient k (in `Coefficients::named`'s order) of plant i at `k * n + i`;
+    /// empty while every plant has `Coefficients::NOMINAL`.
     coefficients: Vec<f64>,
     pub(super) gust_rad: Vec<f64>,
     pub(super) effectiveness: Vec<f64>,
@@ -32,25 +38,37 @@ pub(crate) struct DrawnLanes {
 impl DrawnLanes {
     /// `n` nominal plants in still air.
     pub(crate) fn new(plant: &Plant, n: usize) -> DrawnLanes {
-        let mut lanes = DrawnLanes {
-            coefficients: vec![0.0; COEFFICIENTS * n],
+        DrawnLanes {
+            coefficients: Vec::new(),
             gust_rad: vec![0.0; n],
             effectiveness: vec![1.0; n],
             rate_limit_rad_s: vec![plant.elevator.lag().rate_limit_rad_s; n],
-        };
-        for i in 0..n {
-            lanes.set_coefficients(i, &Coefficients::NOMINAL);
         }
-        lanes
+    }
+
+    /// Whether every plant flies the nominal coefficients.
+    pub(crate) fn nominal(&self) -> bool {
+        self.coefficients.is_empty()
     }
 
     fn len(&self) -> usize {
         self.gust_rad.len()
     }
 
-    /// Plant `i`'s coefficients (an episode's draw).
+    /// Plant `i`'s coefficients (an episode's draw). The first plant whose draw is
+    /// not the nominal one, bit for bit, gives every plant its own columns.
     pub(crate) fn set_coefficients(&mut self, i: usize, c: &Coefficients) {
         let n = self.len();
+        if self.nominal() {
+            if same_bits(c, &Coefficients::NOMINAL) {
+                return;
+            }
+            let nominal = Coefficients::NOMINAL.named();
+            self.coefficients = nominal
+                .iter()
+                .flat_map(|&(_, value)| std::iter::repeat_n(value, n))
+                .collect();
+        }
         for (k, (_, value)) in c.named().into_iter().enumerate() {
             self.coefficients[k * n + i] = value;
         }
@@ -78,7 +96,23 @@ impl DrawnLanes {
         out.cost.resize(n, 0.0);
         out.altitude_change_m.resize(n, 0.0);
         let plant = batch.plant;
-        by_kind!(plant, |FULL, LAG| lanes_pass::<FULL, LAG>(
+        if self.nominal() {
+            return by_kind!(plant, |FULL, LAG| lanes_pass::<FULL, LAG, false>(
+                &plant,
+                &mut batch.alpha,
+                &mut batch.theta,
+                &mut batch.pitch_rate,
+                &mut batch.elevator,
+                &mut out.cost,
+                &mut out.altitude_change_m,
+                commands_rad,
+                &[],
+                &self.gust_rad,
+                &self.effectiveness,
+                &self.rate_limit_rad_s,
+            ));
+        }
+        by_kind!(plant, |FULL, LAG| lanes_pass::<FULL, LAG, true>(
             &plant,
             &mut batch.alpha,
             &mut batch.theta,
@@ -95,13 +129,24 @@ impl DrawnLanes {
     }
 }
 
+/// Whether two sets of coefficients are the same numbers to the bit (`==` would take
+/// -0.0 for 0.0).
+fn same_bits(a: &Coefficients, b: &Coefficients) -> bool {
+    a.named()
+        .iter()
+        .zip(b.named())
+        .all(|(&(_, x), (_, y))| x.to_bits() == y.to_bits())
+}
+
 /// The pass over plants, branch-free; every array its own argument so that the
 /// compiler knows none aliases another (as `env::chunk`'s tally pass). As
 /// `Plant::interval_with`: one substep of exactly `dt_s`, or `substeps` of `h()`
-/// summed from zero; the ideal tail starts at the saturated command.
+/// summed from zero; the ideal tail starts at the saturated command. `DRAWN`: each
+/// plant's coefficients from `coefficients`' columns, else the nominal constants
+/// (`coefficients` unread).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn lanes_pass<const FULL: bool, const LAG: bool>(
+fn lanes_pass<const FULL: bool, const LAG: bool, const DRAWN: bool>(
     plant: &Plant,
     alpha: &mut [f64],
     theta: &mut [f64],
@@ -124,26 +169,27 @@ fn lanes_pass<const FULL: bool, const LAG: bool>(
     );
     let (cost, altitude_m, commands) = (&mut cost[..n], &mut altitude_m[..n], &commands[..n]);
     let (effectiveness, rate_limit_rad_s) = (&effectiveness[..n], &rate_limit_rad_s[..n]);
-    let coefficients = &coefficients[..COEFFICIENTS * n];
+    let coefficients = &coefficients[..if DRAWN { COEFFICIENTS * n } else { 0 }];
+    let n_drawn = if DRAWN { n } else { 0 };
     // One column per coefficient, each of length n: no closure and no bounds check
     // in the loops (neither would be vectorised).
-    let z_alpha = &coefficients[..n];
-    let z_elevator = &coefficients[n..][..n];
-    let z_alpha2 = &coefficients[2 * n..][..n];
-    let z_alpha3 = &coefficients[3 * n..][..n];
-    let z_alpha2_q = &coefficients[4 * n..][..n];
-    let z_alpha_q = &coefficients[5 * n..][..n];
-    let m_alpha = &coefficients[6 * n..][..n];
-    let m_q = &coefficients[7 * n..][..n];
-    let m_elevator = &coefficients[8 * n..][..n];
-    let m_alpha2 = &coefficients[9 * n..][..n];
-    let m_alpha3 = &coefficients[10 * n..][..n];
-    let z_alpha2_u = &coefficients[11 * n..][..n];
-    let z_alpha_u2 = &coefficients[12 * n..][..n];
-    let z_u3 = &coefficients[13 * n..][..n];
-    let m_alpha2_u = &coefficients[14 * n..][..n];
-    let m_alpha_u2 = &coefficients[15 * n..][..n];
-    let m_u3 = &coefficients[16 * n..][..n];
+    let z_alpha = &coefficients[..n_drawn];
+    let z_elevator = &coefficients[n_drawn..][..n_drawn];
+    let z_alpha2 = &coefficients[2 * n_drawn..][..n_drawn];
+    let z_alpha3 = &coefficients[3 * n_drawn..][..n_drawn];
+    let z_alpha2_q = &coefficients[4 * n_drawn..][..n_drawn];
+    let z_alpha_q = &coefficients[5 * n_drawn..][..n_drawn];
+    let m_alpha = &coefficients[6 * n_drawn..][..n_drawn];
+    let m_q = &coefficients[7 * n_drawn..][..n_drawn];
+    let m_elevator = &coefficients[8 * n_drawn..][..n_drawn];
+    let m_alpha2 = &coefficients[9 * n_drawn..][..n_drawn];
+    let m_alpha3 = &coefficients[10 * n_drawn..][..n_drawn];
+    let z_alpha2_u = &coefficients[11 * n_drawn..][..n_drawn];
+    let z_alpha_u2 = &coefficients[12 * n_drawn..][..n_drawn];
+    let z_u3 = &coefficients[13 * n_drawn..][..n_drawn];
+    let m_alpha2_u = &coefficients[14 * n_drawn..][..n_drawn];
+    let m_alpha_u2 = &coefficients[15 * n_drawn..][..n_drawn];
+    let m_u3 = &coefficients[16 * n_drawn..][..n_drawn];
     let elevator = plant.elevator;
     let inv_tau = elevator.lag().inv_tau;
     if !LAG {
@@ -156,24 +202,28 @@ fn lanes_pass<const FULL: bool, const LAG: bool>(
         ($i:expr) => {
             (
                 Disturbed::<FULL> {
-                    coefficients: Coefficients {
-                        z_alpha: z_alpha[$i],
-                        z_elevator: z_elevator[$i],
-                        z_alpha2: z_alpha2[$i],
-                        z_alpha3: z_alpha3[$i],
-                        z_alpha2_q: z_alpha2_q[$i],
-                        z_alpha_q: z_alpha_q[$i],
-                        m_alpha: m_alpha[$i],
-                        m_q: m_q[$i],
-                        m_elevator: m_elevator[$i],
-                        m_alpha2: m_alpha2[$i],
-                        m_alpha3: m_alpha3[$i],
-                        z_alpha2_u: z_alpha2_u[$i],
-                        z_alpha_u2: z_alpha_u2[$i],
-                        z_u3: z_u3[$i],
-                        m_alpha2_u: m_alpha2_u[$i],
-                        m_alpha_u2: m_alpha_u2[$i],
-                        m_u3: m_u3[$i],
+                    coefficients: if !DRAWN {
+                        Coefficients::NOMINAL
+                    } else {
+                        Coefficients {
+                            z_alpha: z_alpha[$i],
+                            z_elevator: z_elevator[$i],
+                            z_alpha2: z_alpha2[$i],
+                            z_alpha3: z_alpha3[$i],
+                            z_alpha2_q: z_alpha2_q[$i],
+                            z_alpha_q: z_alpha_q[$i],
+                            m_alpha: m_alpha[$i],
+                            m_q: m_q[$i],
+                            m_elevator: m_elevator[$i],
+                            m_alpha2: m_alpha2[$i],
+                            m_alpha3: m_alpha3[$i],
+                            z_alpha2_u: z_alpha2_u[$i],
+                            z_alpha_u2: z_alpha_u2[$i],
+                            z_u3: z_u3[$i],
+                            m_alpha2_u: m_alpha2_u[$i],
+                            m_alpha_u2: m_alpha_u2[$i],
+                            m_u3: m_u3[$i],
+                        }
                     },
                     gust_rad: gust_rad[$i],
                     effectiveness: effectiveness[$i],
@@ -221,17 +271,38 @@ mod tests {
 
     /// Each lane is bit for bit `Plant::step_disturbed` with its own coefficients,
     /// gust, effectiveness and rate limit, for every kind of plant and substeps, on
-    /// every instruction set this CPU runs.
+    /// every instruction set this CPU runs: every plant drawn, none (the nominal
+    /// constants' pass), and one drawn among nominal ones (the columns made then).
     #[test]
     fn lanes_are_bit_for_bit_single_disturbed_plants() {
         for isa in crate::isa::available() {
             let before = crate::isa::cap(isa);
-            lanes_match_single_disturbed_plants();
+            lanes_match_single_disturbed_plants(|_| true, false);
+            lanes_match_single_disturbed_plants(|_| false, true);
+            lanes_match_single_disturbed_plants(|i| i == 5, false);
             crate::isa::cap(before);
         }
     }
 
-    fn lanes_match_single_disturbed_plants() {
+    /// A draw one ulp off the nominal coefficients is another plant: the lanes take
+    /// their columns, and the other plants keep the nominal values in them.
+    #[test]
+    fn a_draw_one_ulp_off_is_a_drawn_plant() {
+        let plant = crate::plant::test_plants()[0];
+        let mut lanes = DrawnLanes::new(&plant, 3);
+        lanes.set_coefficients(1, &Coefficients::NOMINAL);
+        assert!(lanes.nominal());
+        let mut c = Coefficients::NOMINAL;
+        c.m_q = f64::from_bits(c.m_q.to_bits() + 1);
+        lanes.set_coefficients(1, &c);
+        assert!(!lanes.nominal());
+        let m_q = 7; // `Coefficients::named`'s index of m_q
+        assert_eq!(lanes.coefficients[m_q * 3 + 1], c.m_q);
+        assert_eq!(lanes.coefficients[m_q * 3], Coefficients::NOMINAL.m_q);
+        assert_eq!(lanes.coefficients[m_q * 3 + 2], Coefficients::NOMINAL.m_q);
+    }
+
+    fn lanes_match_single_disturbed_plants(drawn: impl Fn(usize) -> bool, nominal: bool) {
         for plant in crate::plant::test_plants() {
             let n = 37;
             let mut batch = Batch::new(plant, n);
@@ -244,7 +315,9 @@ mod tests {
                     PlantState::new(0.7 * f - 0.2, 0.3 - 0.5 * f, (7.0 * f).sin(), 0.4 - 0.8 * f);
                 let mut c = Coefficients::NOMINAL;
                 for (k, slot) in c.slots().into_iter().enumerate() {
-                    *slot *= 1.0 + 0.2 * ((k as f64 + 3.0 * f) * 1.7).sin();
+                    if drawn(i) {
+                        *slot *= 1.0 + 0.2 * ((k as f64 + 3.0 * f) * 1.7).sin();
+                    }
                 }
                 let air = Air {
                     gust_rad: 0.01 * (11.0 * f).cos(),
@@ -267,6 +340,7 @@ mod tests {
                     air.command_rad,
                 ));
             }
+            assert_eq!(lanes.nominal(), nominal);
             let mut out = BatchOutputs::default();
             lanes.step(&mut batch, &commands, &mut out);
             for (i, e) in expected.iter().enumerate() {
