@@ -15,6 +15,8 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 import train_sb3  # noqa: E402
 
+from f8stall.compare.kernels import cpu_has_avx2  # noqa: E402
+
 pytestmark = pytest.mark.slow  # a local Ray cluster and two SB3 trainings
 
 
@@ -51,6 +53,10 @@ def test_two_tiny_runs_on_local_ray_then_the_pool_agree(tmp_path):
 
     pool = _run([("ppo", 0)], pool_out)
     assert pool[0]["env_steps"] == records[0]["env_steps"]
+    # Ray's workers and the pool's trained on the same, pinned kernels.
+    assert records[0]["cpu_kernels"] == pool[0]["cpu_kernels"]
+    if cpu_has_avx2():
+        assert pool[0]["cpu_kernels"]["aten_cpu_capability"] == "avx2"
     a, b = _policy(ray_out / "ppo-seed0"), _policy(pool_out / "ppo-seed0")
     assert a.keys() == b.keys()
     for key in a:

@@ -25,6 +25,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from f8stall.compare.kernels import in_force, pin_cpu_kernels
 from f8stall.compare.tables import csv_text
 from f8stall.compare.zoo import (
     ALGORITHMS,
@@ -111,6 +112,8 @@ def train_one(
     ``max_steps`` set to a capped run's ``env_steps`` trains that run again."""
     import importlib
 
+    # Before torch loads its kernels (a no-op in a worker that inherited them).
+    pin_cpu_kernels()
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import Logger
@@ -220,6 +223,7 @@ def train_one(
             "final": progress.rows[-1],
             "learning_curve": "learning_curve.csv",
             "torch_threads": 1,
+            "cpu_kernels": in_force(),
             "cpu_count": os.cpu_count(),
         }
     )
@@ -258,13 +262,16 @@ def run_all(
     ``workers``, or on Ray (``"local"`` starts one with ``workers`` CPUs, anything else
     is a cluster's address; every node needs the package installed)."""
     print(f"{len(jobs)} runs: {', '.join(f'{a}-seed{s}' for a, s in jobs)}", flush=True)
+    # The workers inherit the pinned kernels (f8stall.compare.kernels).
+    pinned = pin_cpu_kernels()
     if ray_address is not None:
         import ray
 
+        runtime_env = {"env_vars": pinned}
         if ray_address == "local":
-            ray.init(num_cpus=workers, include_dashboard=False)
+            ray.init(num_cpus=workers, include_dashboard=False, runtime_env=runtime_env)
         else:
-            ray.init(address=ray_address)
+            ray.init(address=ray_address, runtime_env=runtime_env)
         try:
             remote = ray.remote(num_cpus=1)(train_one)
             return ray.get([remote.remote(a, s, **kwargs) for a, s in jobs])
