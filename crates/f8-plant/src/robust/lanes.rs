@@ -25,10 +25,18 @@ use crate::isa::dispatched;
 /// The number of coefficients of `Coefficients::named`.
 const COEFFICIENTS: usize = 17;
 
+/// The distance between two coefficient columns of `n` plants: `n` rounded up to a
+/// cache line and one line more, so that plant i's coefficients fall in 17 different
+/// sets of the L1 cache. (At a power-of-two stride, 1024 plants' columns 8 KiB apart,
+/// all 17 map to one set of an 8-way cache and evict each other.)
+fn stride(n: usize) -> usize {
+    n.next_multiple_of(8) + 8
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct DrawnLanes {
-    /// Coefficient k (in `Coefficients::named`'s order) of plant i at `k * n + i`;
-    /// empty while every plant has `Coefficients::NOMINAL`.
+    /// Coefficient k (in `Coefficients::named`'s order) of plant i at
+    /// `k * stride(n) + i`; empty while every plant has `Coefficients::NOMINAL`.
     coefficients: Vec<f64>,
     pub(super) gust_rad: Vec<f64>,
     pub(super) effectiveness: Vec<f64>,
@@ -66,11 +74,11 @@ impl DrawnLanes {
             let nominal = Coefficients::NOMINAL.named();
             self.coefficients = nominal
                 .iter()
-                .flat_map(|&(_, value)| std::iter::repeat_n(value, n))
+                .flat_map(|&(_, value)| std::iter::repeat_n(value, stride(n)))
                 .collect();
         }
         for (k, (_, value)) in c.named().into_iter().enumerate() {
-            self.coefficients[k * n + i] = value;
+            self.coefficients[k * stride(n) + i] = value;
         }
     }
 
@@ -169,27 +177,28 @@ fn lanes_pass<const FULL: bool, const LAG: bool, const DRAWN: bool>(
     );
     let (cost, altitude_m, commands) = (&mut cost[..n], &mut altitude_m[..n], &commands[..n]);
     let (effectiveness, rate_limit_rad_s) = (&effectiveness[..n], &rate_limit_rad_s[..n]);
-    let coefficients = &coefficients[..if DRAWN { COEFFICIENTS * n } else { 0 }];
     let n_drawn = if DRAWN { n } else { 0 };
+    let column = if DRAWN { stride(n) } else { 0 };
+    let coefficients = &coefficients[..COEFFICIENTS * column];
     // One column per coefficient, each of length n: no closure and no bounds check
     // in the loops (neither would be vectorised).
     let z_alpha = &coefficients[..n_drawn];
-    let z_elevator = &coefficients[n_drawn..][..n_drawn];
-    let z_alpha2 = &coefficients[2 * n_drawn..][..n_drawn];
-    let z_alpha3 = &coefficients[3 * n_drawn..][..n_drawn];
-    let z_alpha2_q = &coefficients[4 * n_drawn..][..n_drawn];
-    let z_alpha_q = &coefficients[5 * n_drawn..][..n_drawn];
-    let m_alpha = &coefficients[6 * n_drawn..][..n_drawn];
-    let m_q = &coefficients[7 * n_drawn..][..n_drawn];
-    let m_elevator = &coefficients[8 * n_drawn..][..n_drawn];
-    let m_alpha2 = &coefficients[9 * n_drawn..][..n_drawn];
-    let m_alpha3 = &coefficients[10 * n_drawn..][..n_drawn];
-    let z_alpha2_u = &coefficients[11 * n_drawn..][..n_drawn];
-    let z_alpha_u2 = &coefficients[12 * n_drawn..][..n_drawn];
-    let z_u3 = &coefficients[13 * n_drawn..][..n_drawn];
-    let m_alpha2_u = &coefficients[14 * n_drawn..][..n_drawn];
-    let m_alpha_u2 = &coefficients[15 * n_drawn..][..n_drawn];
-    let m_u3 = &coefficients[16 * n_drawn..][..n_drawn];
+    let z_elevator = &coefficients[column..][..n_drawn];
+    let z_alpha2 = &coefficients[2 * column..][..n_drawn];
+    let z_alpha3 = &coefficients[3 * column..][..n_drawn];
+    let z_alpha2_q = &coefficients[4 * column..][..n_drawn];
+    let z_alpha_q = &coefficients[5 * column..][..n_drawn];
+    let m_alpha = &coefficients[6 * column..][..n_drawn];
+    let m_q = &coefficients[7 * column..][..n_drawn];
+    let m_elevator = &coefficients[8 * column..][..n_drawn];
+    let m_alpha2 = &coefficients[9 * column..][..n_drawn];
+    let m_alpha3 = &coefficients[10 * column..][..n_drawn];
+    let z_alpha2_u = &coefficients[11 * column..][..n_drawn];
+    let z_alpha_u2 = &coefficients[12 * column..][..n_drawn];
+    let z_u3 = &coefficients[13 * column..][..n_drawn];
+    let m_alpha2_u = &coefficients[14 * column..][..n_drawn];
+    let m_alpha_u2 = &coefficients[15 * column..][..n_drawn];
+    let m_u3 = &coefficients[16 * column..][..n_drawn];
     let elevator = plant.elevator;
     let inv_tau = elevator.lag().inv_tau;
     if !LAG {
@@ -297,9 +306,10 @@ mod tests {
         lanes.set_coefficients(1, &c);
         assert!(!lanes.nominal());
         let m_q = 7; // `Coefficients::named`'s index of m_q
-        assert_eq!(lanes.coefficients[m_q * 3 + 1], c.m_q);
-        assert_eq!(lanes.coefficients[m_q * 3], Coefficients::NOMINAL.m_q);
-        assert_eq!(lanes.coefficients[m_q * 3 + 2], Coefficients::NOMINAL.m_q);
+        let at = m_q * stride(3);
+        assert_eq!(lanes.coefficients[at + 1], c.m_q);
+        assert_eq!(lanes.coefficients[at], Coefficients::NOMINAL.m_q);
+        assert_eq!(lanes.coefficients[at + 2], Coefficients::NOMINAL.m_q);
     }
 
     fn lanes_match_single_disturbed_plants(drawn: impl Fn(usize) -> bool, nominal: bool) {
