@@ -104,36 +104,30 @@ impl DrawnLanes {
         out.cost.resize(n, 0.0);
         out.altitude_change_m.resize(n, 0.0);
         let plant = batch.plant;
-        if self.nominal() {
-            return by_kind!(plant, |FULL, LAG| lanes_pass::<FULL, LAG, false>(
-                &plant,
-                &mut batch.alpha,
-                &mut batch.theta,
-                &mut batch.pitch_rate,
-                &mut batch.elevator,
-                &mut out.cost,
-                &mut out.altitude_change_m,
-                commands_rad,
-                &[],
-                &self.gust_rad,
-                &self.effectiveness,
-                &self.rate_limit_rad_s,
-            ));
+        // `DRAWN` false: the columns (empty) are not read.
+        macro_rules! pass {
+            ($drawn:literal) => {
+                by_kind!(plant, |FULL, LAG| lanes_pass::<FULL, LAG, $drawn>(
+                    &plant,
+                    &mut batch.alpha,
+                    &mut batch.theta,
+                    &mut batch.pitch_rate,
+                    &mut batch.elevator,
+                    &mut out.cost,
+                    &mut out.altitude_change_m,
+                    commands_rad,
+                    &self.coefficients,
+                    &self.gust_rad,
+                    &self.effectiveness,
+                    &self.rate_limit_rad_s,
+                ))
+            };
         }
-        by_kind!(plant, |FULL, LAG| lanes_pass::<FULL, LAG, true>(
-            &plant,
-            &mut batch.alpha,
-            &mut batch.theta,
-            &mut batch.pitch_rate,
-            &mut batch.elevator,
-            &mut out.cost,
-            &mut out.altitude_change_m,
-            commands_rad,
-            &self.coefficients,
-            &self.gust_rad,
-            &self.effectiveness,
-            &self.rate_limit_rad_s,
-        ))
+        if self.nominal() {
+            pass!(false)
+        } else {
+            pass!(true)
+        }
     }
 }
 
