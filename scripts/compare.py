@@ -56,6 +56,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="wall-clock cap per SB3 run (none by default: the YAMLs' step budgets, so the "
         "same seed gives the same agent)",
     )
+    p.add_argument(
+        "--keep",
+        choices=train_sb3.KEEP,
+        default="final",
+        help="each SB3 run's saved policy: the last (default) or its best evaluation "
+        "(scripts/train_sb3.py --keep)",
+    )
     p.add_argument("--no-progress-bar", action="store_true")
     args = p.parse_args(argv)
     if args.runs is None:
@@ -138,6 +145,7 @@ def main(argv: list[str] | None = None) -> None:
         hyperparams_dir=str(train_sb3.HYPERPARAMS_DIR),
         quick=args.quick,
         max_minutes=args.max_minutes,
+        keep=args.keep,
         progress_bar=not args.no_progress_bar,
     )
     sb3_s = time.perf_counter() - t0

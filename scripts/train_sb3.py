@@ -26,7 +26,7 @@ from pathlib import Path
 
 from common import ROOT
 
-from f8stall.compare.training import run_all
+from f8stall.compare.training import KEEP, run_all
 from f8stall.compare.zoo import ALGORITHMS, load_hyperparams
 
 HYPERPARAMS_DIR = ROOT / "scripts" / "hyperparams"
@@ -53,6 +53,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default=None,
         help="stop each run after this many env steps (its schedules still over the YAML's "
         "n_timesteps): a tuning trial stopped by its time cap, trained again",
+    )
+    p.add_argument(
+        "--keep",
+        choices=KEEP,
+        default="final",
+        help="the policy saved: the last (default) or the best evaluation on the learning "
+        "curve's fixed starts (strict, then practical successes; as the zoo's best_model)",
     )
     p.add_argument("--no-progress-bar", action="store_true")
     args = p.parse_args(argv)
@@ -90,14 +97,22 @@ def main(argv: list[str] | None = None) -> list[dict]:
         quick=args.quick,
         max_minutes=args.max_minutes,
         max_steps=args.max_steps,
+        keep=args.keep,
         progress_bar=not args.no_progress_bar,
     )
     for r in records:
-        f = r["final"]
+        f, k = r["final"], r["kept"]
+        kept = (
+            f"; kept the evaluation at {k['env_steps']:.0f} steps: practical "
+            f"{k['success_practical']:.2f}, strict {k['success_strict']:.2f}"
+            if r["keep"] == "best"
+            else ""
+        )
         print(
             f"{r['algo']}-seed{r['seed']}: {r['env_steps']} env steps in {r['train_wall_s']:.0f} s"
             f"{' (wall-clock cap)' if r['capped_by_wall_clock'] else ''}; practical success "
-            f"{f['success_practical']:.2f}, strict {f['success_strict']:.2f} on the fixed starts",
+            f"{f['success_practical']:.2f}, strict {f['success_strict']:.2f} on the fixed starts"
+            f"{kept}",
             flush=True,
         )
     return records

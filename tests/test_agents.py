@@ -537,3 +537,73 @@ def test_a_study_whose_yaml_is_not_a_point_of_its_space_is_refused_by_name(tmp_p
             "td3", trials=1, out_dir=tmp_path, hyperparams_dir=HYPERPARAMS, width="base"
         )
     assert not (tmp_path / "td3.csv").exists()
+
+
+def test_checkpoints_rank_strict_then_practical_then_no_departure_then_lower_cost():
+    def rates(strict, practical, no_departure, cost):
+        return {
+            "success_strict": strict,
+            "success_practical": practical,
+            "success_no_departure": no_departure,
+            "mean_cost": cost,
+        }
+
+    ranked = [
+        rates(0.2, 0.2, 0.2, 0.1),
+        rates(0.1, 0.9, 0.9, 0.1),
+        rates(0.1, 0.8, 1.0, 0.1),
+        rates(0.1, 0.8, 0.9, 0.1),
+        rates(0.1, 0.8, 0.9, 0.2),
+    ]
+    scores = [training.checkpoint_score(r) for r in ranked]
+    assert scores == sorted(scores, reverse=True)
+    with pytest.raises(ValueError, match="keep='last'"):
+        training.train_one("ppo", 0, "/nonexistent", str(HYPERPARAMS), quick=True, keep="last")
+
+
+@pytest.mark.slow
+def test_a_run_that_keeps_its_best_evaluation_saves_that_policy(tmp_path, monkeypatch):
+    import itertools
+
+    from f8stall.sb3 import load_agent
+
+    def run(name, keep):
+        out = tmp_path / name
+        record = training.train_one(
+            "ppo",
+            0,
+            str(out),
+            str(HYPERPARAMS),
+            quick=True,
+            progress_bar=False,
+            evaluations=4,
+            keep=keep,
+        )
+        curve = training.read_curve(out / "ppo-seed0" / "learning_curve.csv")
+        flown = training.success_rates(
+            f8stall.run_protocols(load_agent(out / "ppo-seed0"), list(training.EVAL_ALPHA0_DEG))
+        )
+        return record, curve, flown
+
+    def scores(row):
+        return {k: row[k] for k in training.CURVE_COLUMNS if k != "train_wall_s"}
+
+    final, final_curve, final_flown = run("final", "final")
+    assert final["keep"] == "final" and final["kept"] == final["final"]
+    assert len(final_curve) >= 4
+
+    # The best by checkpoint_score, the latest of any tie; the same training.
+    best, curve, flown = run("best", "best")
+    ranked = [(training.checkpoint_score(r), i) for i, r in enumerate(curve)]
+    assert best["kept"]["env_steps"] == curve[max(ranked)[1]]["env_steps"]
+    assert [scores(r) for r in curve] == [scores(r) for r in final_curve]
+    assert flown == {k: best["kept"][k] for k in flown}
+
+    # Ranked so that the first evaluation wins: the saved policy is that one's, not the
+    # last (restored, with its observation statistics), flown to the same scores.
+    order = itertools.count()
+    monkeypatch.setattr(training, "checkpoint_score", lambda rates: (-next(order),))
+    first, curve, flown = run("first", "best")
+    assert first["kept"]["env_steps"] == curve[0]["env_steps"] < curve[-1]["env_steps"]
+    assert flown == {k: curve[0][k] for k in flown}
+    assert flown["mean_cost"] != final_flown["mean_cost"]

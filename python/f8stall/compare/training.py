@@ -39,7 +39,9 @@ from f8stall.compare.zoo import (
 __all__ = [
     "CURVE_COLUMNS",
     "EVAL_ALPHA0_DEG",
+    "KEEP",
     "agent_dir",
+    "checkpoint_score",
     "longest_first",
     "read_curve",
     "run_all",
@@ -58,6 +60,8 @@ CURVE_COLUMNS = (
     "mean_cost",
 )
 STALL_ALPHA_DEG = 23.5
+# Which policy a run saves: the last, or the best on the learning curve's fixed starts.
+KEEP = ("final", "best")
 
 
 def agent_dir(out_dir: Path | str, algo: str, seed: int) -> Path:
@@ -82,6 +86,18 @@ def success_rates(flights: Sequence[dict[str, Any]]) -> dict[str, float]:
     }
 
 
+def checkpoint_score(rates: dict[str, float]) -> tuple[float, ...]:
+    """How ``keep="best"`` ranks the learning curve's evaluations: strict successes on
+    the fixed starts first, then practical ones, then no departure, then the lower mean
+    J. A later evaluation that ties an earlier one wins (more training)."""
+    return (
+        rates["success_strict"],
+        rates["success_practical"],
+        rates["success_no_departure"],
+        -rates["mean_cost"],
+    )
+
+
 def _finite(v: Any) -> bool:
     return v is not None and math.isfinite(float(v))
 
@@ -103,13 +119,22 @@ def train_one(
     overrides: dict[str, Any] | None = None,
     evaluations: int = 20,
     max_steps: int | None = None,
+    keep: str = "final",
 ) -> dict[str, Any]:
     """Train ``algo`` with ``seed`` (hyperparameters from ``hyperparams_dir``, then
     ``overrides``, then the quick budget); returns (and writes) the run's record.
 
     ``max_minutes`` stops the training at that wall time, ``max_steps`` at that many
     env steps; either way the schedules still run over the YAML's ``n_timesteps``, so
-    ``max_steps`` set to a capped run's ``env_steps`` trains that run again."""
+    ``max_steps`` set to a capped run's ``env_steps`` trains that run again.
+
+    ``keep="best"`` saves the policy (and observation statistics) of the learning
+    curve's evaluation that ``checkpoint_score`` ranks first, as rl_zoo3's
+    ``EvalCallback`` keeps ``best_model.zip``; the record's ``kept`` row says which.
+    The training itself is the same either way."""
+    if keep not in KEEP:
+        raise ValueError(f"keep={keep!r}: must be one of {KEEP}")
+    import copy
     import importlib
 
     # Before torch loads its kernels (a no-op in a worker that inherited them).
@@ -174,15 +199,29 @@ def train_one(
     budget = hp["n_timesteps"]
     every = max(1, budget // max(1, evaluations))
 
+    def snapshot() -> tuple[dict[str, Any], Any, Any]:
+        """The policy's tensors and the observation and return statistics, copied."""
+        state = {k: v.detach().clone() for k, v in model.policy.state_dict().items()}
+        stats = [copy.deepcopy(getattr(venv, name, None)) for name in ("obs_rms", "ret_rms")]
+        return state, stats[0], stats[1]
+
+    def restore(saved: tuple[dict[str, Any], Any, Any]) -> None:
+        state, obs_rms, ret_rms = saved
+        model.policy.load_state_dict(state)
+        if isinstance(venv, VecNormalize):
+            venv.obs_rms, venv.ret_rms = obs_rms, ret_rms
+
     class Progress(BaseCallback):
         """Evaluates every ``every`` env steps (its time kept out of the training
-        time) and stops at the wall-clock cap."""
+        time), keeps the best evaluation's policy for ``keep="best"`` and stops at the
+        wall-clock cap."""
 
         def __init__(self) -> None:
             super().__init__()
             self.started = time.perf_counter()
             self.eval_s, self.next_eval, self.capped = 0.0, every, False
             self.rows: list[dict[str, float]] = []
+            self.best: tuple[tuple[float, ...], dict[str, float], Any] | None = None
 
         def train_wall_s(self) -> float:
             return time.perf_counter() - self.started - self.eval_s
@@ -193,6 +232,11 @@ def train_one(
             self.eval_s += time.perf_counter() - t0
             row = {"env_steps": float(self.num_timesteps), "train_wall_s": self.train_wall_s()}
             self.rows.append({**row, **rates})
+            score = checkpoint_score(rates)
+            if keep == "best" and (self.best is None or score >= self.best[0]):
+                t0 = time.perf_counter()
+                self.best = (score, self.rows[-1], snapshot())
+                self.eval_s += time.perf_counter() - t0
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:
@@ -209,6 +253,10 @@ def train_one(
     if not progress.rows or progress.rows[-1]["env_steps"] < model.num_timesteps:
         progress.log()
     wall_s = progress.train_wall_s()
+    kept = progress.rows[-1]
+    if progress.best is not None:
+        _, kept, saved = progress.best
+        restore(saved)
 
     write_text_atomically(folder / "learning_curve.csv", csv_text(progress.rows, CURVE_COLUMNS))
     record.update(
@@ -221,6 +269,8 @@ def train_one(
             "max_minutes": max_minutes,
             "max_steps": max_steps,
             "final": progress.rows[-1],
+            "keep": keep,
+            "kept": kept,
             "learning_curve": "learning_curve.csv",
             "torch_threads": 1,
             "cpu_kernels": in_force(),
