@@ -540,13 +540,9 @@ def test_a_study_whose_yaml_is_not_a_point_of_its_space_is_refused_by_name(tmp_p
 
 
 def test_checkpoints_rank_strict_then_practical_then_no_departure_then_lower_cost():
-    def rates(strict, practical, no_departure, cost):
-        return {
-            "success_strict": strict,
-            "success_practical": practical,
-            "success_no_departure": no_departure,
-            "mean_cost": cost,
-        }
+    def rates(*values):
+        keys = ("success_strict", "success_practical", "success_no_departure", "mean_cost")
+        return dict(zip(keys, values, strict=True))
 
     ranked = [
         rates(0.2, 0.2, 0.2, 0.1),
