@@ -22,7 +22,7 @@ import platform
 from collections.abc import MutableMapping
 from pathlib import Path
 
-__all__ = ["PINNED", "cpu_has_avx2", "in_force", "pin_cpu_kernels"]
+__all__ = ["PINNED", "cpu_has_avx2", "in_force", "pin_cpu_kernels", "start_ray"]
 
 # The variables and their values on a CPU with AVX2.
 PINNED = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "AVX2"}
@@ -54,6 +54,18 @@ def pin_cpu_kernels(
     for name, value in PINNED.items():
         env.setdefault(name, value)
     return {name: env[name] for name in PINNED}
+
+
+def start_ray(address: str, workers: int) -> None:
+    """``ray.init`` with its workers on the pinned kernels: a local Ray of ``workers``
+    CPUs for ``"local"``, else the cluster at ``address``."""
+    import ray
+
+    runtime_env = {"env_vars": pin_cpu_kernels()}
+    if address == "local":
+        ray.init(num_cpus=workers, include_dashboard=False, runtime_env=runtime_env)
+    else:
+        ray.init(address=address, runtime_env=runtime_env)
 
 
 def in_force() -> dict[str, str]:

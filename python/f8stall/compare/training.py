@@ -25,7 +25,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from f8stall.compare.kernels import in_force, pin_cpu_kernels
+from f8stall.compare.kernels import in_force, pin_cpu_kernels, start_ray
 from f8stall.compare.tables import csv_text
 from f8stall.compare.zoo import (
     ALGORITHMS,
@@ -199,17 +199,18 @@ def train_one(
     budget = hp["n_timesteps"]
     every = max(1, budget // max(1, evaluations))
 
-    def snapshot() -> tuple[dict[str, Any], Any, Any]:
-        """The policy's tensors and the observation and return statistics, copied."""
+    def snapshot() -> tuple[dict[str, Any], Any]:
+        """The policy's tensors and, when normalised, the observation and return
+        statistics, copied."""
         state = {k: v.detach().clone() for k, v in model.policy.state_dict().items()}
-        stats = [copy.deepcopy(getattr(venv, name, None)) for name in ("obs_rms", "ret_rms")]
-        return state, stats[0], stats[1]
+        stats = copy.deepcopy((venv.obs_rms, venv.ret_rms)) if normalize else None
+        return state, stats
 
-    def restore(saved: tuple[dict[str, Any], Any, Any]) -> None:
-        state, obs_rms, ret_rms = saved
+    def restore(saved: tuple[dict[str, Any], Any]) -> None:
+        state, stats = saved
         model.policy.load_state_dict(state)
-        if isinstance(venv, VecNormalize):
-            venv.obs_rms, venv.ret_rms = obs_rms, ret_rms
+        if stats is not None:
+            venv.obs_rms, venv.ret_rms = stats
 
     class Progress(BaseCallback):
         """Evaluates every ``every`` env steps (its time kept out of the training
@@ -313,15 +314,11 @@ def run_all(
     is a cluster's address; every node needs the package installed)."""
     print(f"{len(jobs)} runs: {', '.join(f'{a}-seed{s}' for a, s in jobs)}", flush=True)
     # The workers inherit the pinned kernels (f8stall.compare.kernels).
-    pinned = pin_cpu_kernels()
+    pin_cpu_kernels()
     if ray_address is not None:
         import ray
 
-        runtime_env = {"env_vars": pinned}
-        if ray_address == "local":
-            ray.init(num_cpus=workers, include_dashboard=False, runtime_env=runtime_env)
-        else:
-            ray.init(address=ray_address, runtime_env=runtime_env)
+        start_ray(ray_address, workers)
         try:
             remote = ray.remote(num_cpus=1)(train_one)
             return ray.get([remote.remote(a, s, **kwargs) for a, s in jobs])

@@ -573,17 +573,13 @@ def _replay(study: Any, algo: str, width: str, csv_path: Path) -> list[dict[str,
 def _executor(workers: int, ray_address: str | None) -> tuple[Any, Any, Any]:
     """submit(fn, *args) -> job, gather(job) -> result, shutdown(): a spawn pool or Ray,
     its workers on the pinned CPU kernels (``f8stall.compare.kernels``)."""
-    from f8stall.compare.kernels import pin_cpu_kernels
+    from f8stall.compare.kernels import pin_cpu_kernels, start_ray
 
-    pinned = pin_cpu_kernels()
+    pin_cpu_kernels()
     if ray_address is not None:
         import ray
 
-        runtime_env = {"env_vars": pinned}
-        if ray_address == "local":
-            ray.init(num_cpus=workers, include_dashboard=False, runtime_env=runtime_env)
-        else:
-            ray.init(address=ray_address, runtime_env=runtime_env)
+        start_ray(ray_address, workers)
         cache: dict[Any, Any] = {}
 
         def submit(fn: Any, *args: Any) -> Any:
