@@ -94,6 +94,9 @@ def test_training_columns_come_from_the_agents(quick):
         record = json.loads((agent / "agent.json").read_text())
         row = rows[f"{name} seed 0"]
         assert int(row["env_steps"]) == record["env_steps"] >= record["budget_steps"]
+        # The quick run keeps the final policy: taken at the end of its training.
+        assert record["keep"] == "final"
+        assert int(row["kept_env_steps"]) == record["kept"]["env_steps"] == record["env_steps"]
         assert float(row["train_wall_s"]) == pytest.approx(record["train_wall_s"])
         assert record["action_repeat"] == 5 == record["env_kwargs"]["action_repeat"]
         assert (agent / "model.zip").stat().st_size > 1000

@@ -45,6 +45,9 @@ class Controller:
     policy: Any = None
     train_wall_s: float | None = None
     env_steps: int | None = None
+    # The env steps at which the saved policy was taken (``--keep best``: its best
+    # evaluation's; else the end of training, ``env_steps``).
+    kept_env_steps: int | None = None
     envelope_deg: float | None = None
     # ppo, sac, td3, tqc, crossq, lqr, gj2, gj3, adaptive_critic, optimal
     algorithm: str = ""
@@ -115,6 +118,7 @@ def sb3_controllers(agents_dir: Path) -> list[Controller]:
                 seed=agent.seed,
                 action_repeat=agent.action_repeat,
                 agent_path=manifest.parent,
+                kept_env_steps=int(agent.record.get("kept", agent.record)["env_steps"]),
             )
         )
     found.sort(key=lambda c: (order.index(c.algorithm), c.seed))

@@ -136,14 +136,16 @@ ENVELOPE_COLUMNS = (
     "envelope_practical_deg",
     "envelope_no_departure_deg",
     "env_steps",
+    "kept_env_steps",
     "train_wall_s",
     "agent_path",
 )
 
 
 def envelope_rows(controllers: Sequence[Controller], root: Path | None = None) -> list[Row]:
-    """results/envelopes.csv's rows: each controller's three envelopes, its budget, and
-    where its agent lies (relative to ``root`` when under it)."""
+    """results/envelopes.csv's rows: each controller's three envelopes, its budget (and,
+    for a trained agent, the env steps of the policy it saved), and where its agent lies
+    (relative to ``root`` when under it)."""
     rows = []
     for c in controllers:
         path = c.agent_path
@@ -159,6 +161,7 @@ def envelope_rows(controllers: Sequence[Controller], root: Path | None = None) -
                 "envelope_practical_deg": c.envelopes.get("practical"),
                 "envelope_no_departure_deg": c.envelopes.get("no_departure"),
                 "env_steps": c.env_steps,
+                "kept_env_steps": c.kept_env_steps,
                 "train_wall_s": c.train_wall_s,
                 "agent_path": None if path is None else str(path),
             }
