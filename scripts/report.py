@@ -104,14 +104,18 @@ def transcribe(horizon_s: float) -> Transcription:
 
 
 def learning_curves(controllers: list[Controller]) -> dict[str, list[dict[str, list[float]]]]:
-    """Each algorithm's seeds' learning curves (columns as lists)."""
+    """Each algorithm's seeds' learning curves (columns as lists), each with the env
+    steps of the policy it saved (``kept_env_steps``, one value)."""
     out: dict[str, list[dict[str, list[float]]]] = {}
     for c in controllers:
         if c.kind != "sb3" or c.agent_path is None:
             continue
         rows = read_curve(Path(c.agent_path) / "learning_curve.csv")
         if rows:
-            out.setdefault(c.algorithm, []).append({k: [r[k] for r in rows] for k in rows[0]})
+            curve = {k: [r[k] for r in rows] for k in rows[0]}
+            if c.kept_env_steps is not None:
+                curve["kept_env_steps"] = [float(c.kept_env_steps)]
+            out.setdefault(c.algorithm, []).append(curve)
     return out
 
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import f8stall
-from f8stall.compare import flying
+from f8stall.compare import figures, flying
 from f8stall.compare.controllers import (
     Controller,
     OpenLoopPolicy,
@@ -351,6 +351,31 @@ def test_figures_are_written_whole_as_png(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
         ["alpha0.png", "envelope.png", "cost.png", "optimal.json"]
     )
+
+
+def test_learning_curves_ring_each_seeds_saved_policy(tmp_path, monkeypatch):
+    drawn = []
+    monkeypatch.setattr(figures, "save_figure", lambda fig, path: drawn.append(fig))
+    curve = {
+        "env_steps": [10.0, 20.0, 30.0],
+        "train_wall_s": [1.0, 2.0, 3.0],
+        "success_practical": [0.2, 0.9, 0.4],
+    }
+    kept = {**curve, "kept_env_steps": [20.0]}
+    figures.figure_learning_curves({"tqc": [kept, curve]}, {}, tmp_path / "lc.png")
+    steps_ax, wall_ax = drawn[0].axes
+
+    def rings(ax):
+        return [
+            (tuple(line.get_xdata()), tuple(line.get_ydata()))
+            for line in ax.get_lines()
+            if line.get_marker() == "o" and len(line.get_xdata())
+        ]
+
+    # One ring, on the seed that names its saved policy, at that evaluation.
+    assert rings(steps_ax) == [((20.0,), (0.9,))]
+    assert rings(wall_ax) == [((2.0,), (0.9,))]
+    assert "saved policy" in [t.get_text() for t in wall_ax.get_legend().get_texts()]
 
 
 def test_the_library_imports_without_matplotlib_or_sb3():

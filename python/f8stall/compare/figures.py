@@ -156,10 +156,12 @@ def figure_learning_curves(
     ac_point: tuple[float, float, float] | None = None,
 ) -> None:
     """Practical success on the fixed starts against env steps and against training wall
-    time: per algorithm the median of its seeds and their range as a band; the adaptive
-    critic (env steps, wall s, success) as a point."""
+    time: per algorithm the median of its seeds and their range as a band, and each
+    seed's saved policy (its ``kept_env_steps``, where given) as a ring on its own
+    curve; the adaptive critic (env steps, wall s, success) as a point."""
     fig = _figure((11, 4.2))
     axes = fig.subplots(1, 2, sharey=True)
+    ringed = False
     for algo, seeds in curves.items():
         color = styles.get(algo, {}).get("color")
         for ax, x_key in zip(axes, ("env_steps", "train_wall_s"), strict=True):
@@ -169,6 +171,22 @@ def figure_learning_curves(
             )
             ax.plot(grid, np.median(ys, axis=0), color=color, label=algo.upper())
             ax.fill_between(grid, ys.min(axis=0), ys.max(axis=0), color=color, alpha=0.2)
+            for s in seeds:
+                if "kept_env_steps" not in s:
+                    continue
+                i = int(np.argmin(np.abs(np.asarray(s["env_steps"]) - s["kept_env_steps"][0])))
+                ringed = True
+                ax.plot(
+                    [s[x_key][i]],
+                    [s["success_practical"][i]],
+                    marker="o",
+                    ms=6,
+                    mfc="none",
+                    color=color,
+                    ls="",
+                )
+    if ringed:
+        axes[1].plot([], [], marker="o", mfc="none", color="grey", ls="", label="saved policy")
     if ac_point is not None:
         steps, wall_s, success = ac_point
         for ax, x in zip(axes, (steps, wall_s), strict=True):
