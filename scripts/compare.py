@@ -59,9 +59,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--keep",
         choices=train_sb3.KEEP,
-        default="final",
-        help="each SB3 run's saved policy: the last (default) or its best evaluation "
-        "(scripts/train_sb3.py --keep)",
+        default="best",
+        help="each SB3 run's saved policy: its best evaluation (default, as in results/) or "
+        "the last (scripts/train_sb3.py --keep)",
     )
     p.add_argument("--no-progress-bar", action="store_true")
     args = p.parse_args(argv)

@@ -57,9 +57,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--keep",
         choices=KEEP,
-        default="final",
-        help="the policy saved: the last (default) or the best evaluation on the learning "
-        "curve's fixed starts (strict, then practical successes; as the zoo's best_model)",
+        default="best",
+        help="the policy saved: the best evaluation on the learning curve's fixed starts "
+        "(default; strict, then practical successes; as the zoo's best_model) or the last",
     )
     p.add_argument("--no-progress-bar", action="store_true")
     args = p.parse_args(argv)

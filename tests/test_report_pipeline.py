@@ -83,6 +83,7 @@ def test_tables_hold_every_controller_at_every_alpha0(quick):
 
 def test_training_columns_come_from_the_agents(quick):
     rows = {r["controller"]: r for r in quick["csv"]}
+    scores = {r["controller"]: r for r in csv.DictReader((quick["out"] / "envelopes.csv").open())}
     for algo, name in (
         ("ppo", "PPO"),
         ("sac", "SAC"),
@@ -94,9 +95,10 @@ def test_training_columns_come_from_the_agents(quick):
         record = json.loads((agent / "agent.json").read_text())
         row = rows[f"{name} seed 0"]
         assert int(row["env_steps"]) == record["env_steps"] >= record["budget_steps"]
-        # The quick run keeps the final policy: taken at the end of its training.
-        assert record["keep"] == "final"
-        assert int(row["kept_env_steps"]) == record["kept"]["env_steps"] == record["env_steps"]
+        # compare.py keeps each run's best evaluation by default, and says where it was.
+        assert record["keep"] == "best"
+        kept = int(scores[f"{name} seed 0"]["kept_env_steps"])
+        assert kept == record["kept"]["env_steps"] <= record["env_steps"]
         assert float(row["train_wall_s"]) == pytest.approx(record["train_wall_s"])
         assert record["action_repeat"] == 5 == record["env_kwargs"]["action_repeat"]
         assert (agent / "model.zip").stat().st_size > 1000
