@@ -35,6 +35,7 @@ from f8stall.compare.tables import (
     table_row,
 )
 
+ROOT = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
@@ -376,6 +377,22 @@ def test_learning_curves_ring_each_seeds_saved_policy(tmp_path, monkeypatch):
     assert rings(steps_ax) == [((20.0,), (0.9,))]
     assert rings(wall_ax) == [((2.0,), (0.9,))]
     assert "saved policy" in [t.get_text() for t in wall_ax.get_legend().get_texts()]
+
+
+@pytest.mark.parametrize("kept", [None, "60k", {"env_steps": None}, {"env_steps": -1}])
+def test_an_agent_whose_kept_row_is_malformed_is_refused_by_name(tmp_path, kept):
+    import shutil
+
+    from f8stall.compare.controllers import sb3_controllers
+
+    folder = tmp_path / "ppo-seed0"
+    shutil.copytree(ROOT / "results" / "agents" / "ppo-seed0", folder)
+    record = json.loads((folder / "agent.json").read_text())
+    assert sb3_controllers(tmp_path)[0].kept_env_steps == record["kept"]["env_steps"]
+    record["kept"] = kept
+    (folder / "agent.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"agent\.json: kept=.*no env_steps"):
+        sb3_controllers(tmp_path)
 
 
 def test_the_library_imports_without_matplotlib_or_sb3():

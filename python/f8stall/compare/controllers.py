@@ -94,6 +94,16 @@ def classical_controllers() -> list[Controller]:
     return out
 
 
+def _kept_env_steps(record: dict[str, Any], manifest: Path) -> int:
+    """The env steps of the saved policy: its ``kept`` evaluation's, or (a run from
+    before ``--keep``) the end of training."""
+    kept = record.get("kept", record)
+    steps = kept.get("env_steps") if isinstance(kept, dict) else None
+    if isinstance(steps, bool) or not isinstance(steps, int | float) or not steps >= 0:
+        raise ValueError(f"{manifest}: kept={kept!r}: no env_steps of the saved policy")
+    return int(steps)
+
+
 def sb3_controllers(agents_dir: Path) -> list[Controller]:
     """Every agent folder ``<agents_dir>/<algo>-seed<k>/`` with its ``agent.json``
     (``f8stall.sb3.load_agent``), in the order of ``ALGORITHMS`` and then by seed."""
@@ -118,7 +128,7 @@ def sb3_controllers(agents_dir: Path) -> list[Controller]:
                 seed=agent.seed,
                 action_repeat=agent.action_repeat,
                 agent_path=manifest.parent,
-                kept_env_steps=int(agent.record.get("kept", agent.record)["env_steps"]),
+                kept_env_steps=_kept_env_steps(agent.record, manifest),
             )
         )
     found.sort(key=lambda c: (order.index(c.algorithm), c.seed))
