@@ -4,6 +4,9 @@
 
 use f8_plant::env::{Autoreset, Ending, StepViews, VectorEnv};
 use f8_plant::PlantState;
+use std::mem::MaybeUninit;
+
+use numpy::ndarray::{ArrayViewMut1, ArrayViewMut2};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -34,6 +37,32 @@ fn autoreset_from(name: &str) -> PyResult<Autoreset> {
             f8_plant::spec::cut(other)
         ))),
     }
+}
+
+/// A view of a new array's memory as slots to write.
+///
+/// # Safety
+/// `array` is C-contiguous and aligned with `n` elements, and no other view of its
+/// memory lives while the returned one does.
+unsafe fn slots1<'a, T: numpy::Element>(
+    array: &'a Bound<'_, PyArray1<T>>,
+    n: usize,
+) -> ArrayViewMut1<'a, MaybeUninit<T>> {
+    // SAFETY: as the caller promises.
+    unsafe { ArrayViewMut1::from_shape_ptr(n, array.data() as *mut MaybeUninit<T>) }
+}
+
+/// `slots1` for an `(n, d)` array.
+///
+/// # Safety
+/// As `slots1`.
+unsafe fn slots2<'a, T: numpy::Element>(
+    array: &'a Bound<'_, PyArray2<T>>,
+    n: usize,
+    d: usize,
+) -> ArrayViewMut2<'a, MaybeUninit<T>> {
+    // SAFETY: as the caller promises.
+    unsafe { ArrayViewMut2::from_shape_ptr((n, d), array.data() as *mut MaybeUninit<T>) }
 }
 
 /// An N-long numpy array, zero but at the endings, where `value`. Made zeroed by numpy
@@ -247,25 +276,34 @@ impl VectorCore {
     ) -> PyResult<Bound<'py, PyTuple>> {
         action::batch(actions, &mut self.actions)?;
         let (n, d) = (self.env.num_envs(), self.env.rules().obs_dim);
-        // numpy's own arrays, zeroed, written in place by the core.
-        let obs = PyArray2::<f32>::zeros(py, [n, d], false);
-        let rewards = PyArray1::<f64>::zeros(py, n, false);
-        let terminated = PyArray1::<bool>::zeros(py, n, false);
-        let truncated = PyArray1::<bool>::zeros(py, n, false);
-        let elevator_deg = PyArray1::<f64>::zeros(py, n, false);
-        let altitude_m = PyArray1::<f64>::zeros(py, n, false);
-        let stepped = PyArray1::<bool>::zeros(py, n, false);
-        // SAFETY: the arrays were made just above and nothing else holds them yet, so
-        // these are the only views of their memory while the core writes.
+        // numpy's own arrays, uninitialised (`np.empty`): the core writes every
+        // element, zeroing each chunk's share on the core that steps it.
+        // SAFETY: nothing reads these arrays before the core has written them: they
+        // leave this function only after a step that returned Ok.
+        let (obs, rewards, terminated, truncated, elevator_deg, altitude_m, stepped) = unsafe {
+            (
+                PyArray2::<f32>::new(py, [n, d], false),
+                PyArray1::<f64>::new(py, n, false),
+                PyArray1::<bool>::new(py, n, false),
+                PyArray1::<bool>::new(py, n, false),
+                PyArray1::<f64>::new(py, n, false),
+                PyArray1::<f64>::new(py, n, false),
+                PyArray1::<bool>::new(py, n, false),
+            )
+        };
+        // SAFETY: the arrays were made just above, C-contiguous and aligned, and
+        // nothing else holds them yet, so these are the only views of their memory
+        // while the core writes; `MaybeUninit<T>` has `T`'s layout and no validity
+        // requirement.
         let views = unsafe {
             StepViews {
-                observations: obs.as_array_mut(),
-                rewards: rewards.as_array_mut(),
-                terminated: terminated.as_array_mut(),
-                truncated: truncated.as_array_mut(),
-                elevator_deg: elevator_deg.as_array_mut(),
-                altitude_m: altitude_m.as_array_mut(),
-                stepped: stepped.as_array_mut(),
+                observations: slots2(&obs, n, d),
+                rewards: slots1(&rewards, n),
+                terminated: slots1(&terminated, n),
+                truncated: slots1(&truncated, n),
+                elevator_deg: slots1(&elevator_deg, n),
+                altitude_m: slots1(&altitude_m, n),
+                stepped: slots1(&stepped, n),
             }
         };
         let result = if n >= DETACH_FROM {

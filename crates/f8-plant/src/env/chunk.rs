@@ -3,6 +3,7 @@
 //! branch-free and AVX2-compiled; ends of episodes and autoreset after them.
 
 use std::collections::VecDeque;
+use std::mem::MaybeUninit;
 
 use crate::batch::{Batch, BatchOutputs};
 use crate::env::rules::{flat, Autoreset, Rules};
@@ -76,8 +77,32 @@ pub(crate) struct Out<'a> {
     pub(crate) stepped: &'a mut [bool],
 }
 
-impl<'a> Out<'a> {
-    pub(crate) fn split_at(self, m: usize, obs_dim: usize) -> (Out<'a>, Out<'a>) {
+/// The step's outputs before they are written: memory the caller may have left
+/// uninitialised (numpy's `empty`), split into chunks on the stepping thread and
+/// zeroed by each chunk's job, so that the zeroing runs on every core and in the
+/// cache lines the chunk then writes.
+pub(crate) struct RawOut<'a> {
+    pub(crate) obs: &'a mut [MaybeUninit<f32>],
+    pub(crate) reward: &'a mut [MaybeUninit<f64>],
+    pub(crate) terminated: &'a mut [MaybeUninit<bool>],
+    pub(crate) truncated: &'a mut [MaybeUninit<bool>],
+    pub(crate) elevator_deg: &'a mut [MaybeUninit<f64>],
+    pub(crate) altitude_m: &'a mut [MaybeUninit<f64>],
+    pub(crate) stepped: &'a mut [MaybeUninit<bool>],
+}
+
+/// `slots`, each set to `value`, as initialised values.
+fn fill<T: Copy>(slots: &mut [MaybeUninit<T>], value: T) -> &mut [T] {
+    for s in slots.iter_mut() {
+        s.write(value);
+    }
+    // SAFETY: every element was just written, and `MaybeUninit<T>` has `T`'s layout.
+    unsafe { &mut *(slots as *mut [MaybeUninit<T>] as *mut [T]) }
+}
+
+impl<'a> RawOut<'a> {
+    /// The first `m` sub-envs' outputs, and the rest.
+    pub(crate) fn split_at(self, m: usize, obs_dim: usize) -> (RawOut<'a>, RawOut<'a>) {
         let (obs, obs_rest) = self.obs.split_at_mut(m * obs_dim);
         let (reward, reward_rest) = self.reward.split_at_mut(m);
         let (terminated, terminated_rest) = self.terminated.split_at_mut(m);
@@ -85,7 +110,7 @@ impl<'a> Out<'a> {
         let (elevator_deg, elevator_rest) = self.elevator_deg.split_at_mut(m);
         let (altitude_m, altitude_rest) = self.altitude_m.split_at_mut(m);
         let (stepped, stepped_rest) = self.stepped.split_at_mut(m);
-        let head = Out {
+        let head = RawOut {
             obs,
             reward,
             terminated,
@@ -94,7 +119,7 @@ impl<'a> Out<'a> {
             altitude_m,
             stepped,
         };
-        let tail = Out {
+        let tail = RawOut {
             obs: obs_rest,
             reward: reward_rest,
             terminated: terminated_rest,
@@ -104,6 +129,19 @@ impl<'a> Out<'a> {
             stepped: stepped_rest,
         };
         (head, tail)
+    }
+
+    /// Every output zero (false), ready to be written.
+    pub(crate) fn zeroed(self) -> Out<'a> {
+        Out {
+            obs: fill(self.obs, 0.0),
+            reward: fill(self.reward, 0.0),
+            terminated: fill(self.terminated, false),
+            truncated: fill(self.truncated, false),
+            elevator_deg: fill(self.elevator_deg, 0.0),
+            altitude_m: fill(self.altitude_m, 0.0),
+            stepped: fill(self.stepped, false),
+        }
     }
 }
 

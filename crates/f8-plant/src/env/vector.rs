@@ -9,9 +9,11 @@
 //! Initial states come from per-sub-env queues that the caller fills (the Python
 //! package draws them from each sub-env's `np_random`, as the single env does).
 
+use std::mem::MaybeUninit;
+
 use ndarray::{Array1, Array2, ArrayViewMut1, ArrayViewMut2};
 
-use crate::env::chunk::{Chunk, Input, Out};
+use crate::env::chunk::{Chunk, Input, RawOut};
 use crate::env::error::{EnvError, MAX_ENVS};
 use crate::env::pool;
 use crate::env::rules::{flat, Autoreset, Rules};
@@ -23,9 +25,13 @@ use crate::spec::EnvSpec;
 /// another thread (a few microseconds) costs more than it saves.
 const PARALLEL_FROM: usize = 2048;
 
-/// Sub-envs per chunk of a split step. Chunks are claimed one at a time, so a thread
-/// that the machine's other load delays holds up at most one small chunk.
-const CHUNK: usize = 512;
+/// Sub-envs per chunk. A chunk's arrays (about thirty columns of `f64`) then stay
+/// within a core's L2 cache, and its kernel's state within L1, from one pass of the
+/// step to the next: at 4096 sub-envs on two cores, chunks of 256 step in 0.73 of
+/// the time of chunks of 512 (best of eight alternating rounds of
+/// `vector_env/step/4096`). Chunks are claimed one at a time, so a thread that the
+/// machine's other load delays holds up at most one small chunk.
+const CHUNK: usize = 256;
 
 /// An episode that ended in a step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,16 +66,18 @@ pub struct StepBatch {
 }
 
 /// The step's outputs, written into arrays the caller provides (C-contiguous, one
-/// row per sub-env): `VectorEnv::step_into`. The Python binding passes numpy's own.
+/// row per sub-env): `VectorEnv::step_into`. The Python binding passes numpy's own,
+/// made uninitialised: the step writes every element (each chunk zeroes its share
+/// on its own core first), so they need no zeroing on the stepping thread.
 #[derive(Debug)]
 pub struct StepViews<'a> {
-    pub observations: ArrayViewMut2<'a, f32>,
-    pub rewards: ArrayViewMut1<'a, f64>,
-    pub terminated: ArrayViewMut1<'a, bool>,
-    pub truncated: ArrayViewMut1<'a, bool>,
-    pub elevator_deg: ArrayViewMut1<'a, f64>,
-    pub altitude_m: ArrayViewMut1<'a, f64>,
-    pub stepped: ArrayViewMut1<'a, bool>,
+    pub observations: ArrayViewMut2<'a, MaybeUninit<f32>>,
+    pub rewards: ArrayViewMut1<'a, MaybeUninit<f64>>,
+    pub terminated: ArrayViewMut1<'a, MaybeUninit<bool>>,
+    pub truncated: ArrayViewMut1<'a, MaybeUninit<bool>>,
+    pub elevator_deg: ArrayViewMut1<'a, MaybeUninit<f64>>,
+    pub altitude_m: ArrayViewMut1<'a, MaybeUninit<f64>>,
+    pub stepped: ArrayViewMut1<'a, MaybeUninit<bool>>,
 }
 
 /// What a step ended, beside the arrays of `StepViews`.
@@ -86,6 +94,8 @@ pub struct VectorEnv {
     rules: Rules,
     n: usize,
     chunk_len: usize,
+    /// The chunks step on the pool's threads (else one after the other, here).
+    parallel: bool,
     max_decisions: Option<usize>,
     autoreset: Autoreset,
     chunks: Vec<Chunk>,
@@ -110,11 +120,8 @@ impl VectorEnv {
             return Err(EnvError::ZeroEpisodeSteps(0));
         }
         let rules = Rules::new(spec);
-        let n_chunks = if num_envs >= PARALLEL_FROM && pool::threads() > 1 {
-            num_envs / CHUNK
-        } else {
-            1
-        };
+        let n_chunks = (num_envs / CHUNK).max(1);
+        let parallel = num_envs >= PARALLEL_FROM && pool::threads() > 1;
         let chunk_len = num_envs.div_ceil(n_chunks);
         let chunks = (0..num_envs)
             .step_by(chunk_len)
@@ -124,6 +131,7 @@ impl VectorEnv {
             rules,
             n: num_envs,
             chunk_len,
+            parallel,
             max_decisions: max_steps,
             autoreset,
             chunks,
@@ -353,13 +361,13 @@ impl VectorEnv {
 
     fn step_owned(&mut self, input: Input<'_>, frozen: bool) -> Result<StepBatch, EnvError> {
         let (n, d) = (self.n, self.rules.obs_dim);
-        let mut observations = Array2::zeros((n, d));
-        let mut rewards = Array1::zeros(n);
-        let mut terminated = Array1::from_elem(n, false);
-        let mut truncated = Array1::from_elem(n, false);
-        let mut elevator_deg = Array1::zeros(n);
-        let mut altitude_m = Array1::zeros(n);
-        let mut stepped = Array1::from_elem(n, false);
+        let mut observations = Array2::uninit((n, d));
+        let mut rewards = Array1::uninit(n);
+        let mut terminated = Array1::uninit(n);
+        let mut truncated = Array1::uninit(n);
+        let mut elevator_deg = Array1::uninit(n);
+        let mut altitude_m = Array1::uninit(n);
+        let mut stepped = Array1::uninit(n);
         let views = StepViews {
             observations: observations.view_mut(),
             rewards: rewards.view_mut(),
@@ -370,6 +378,19 @@ impl VectorEnv {
             stepped: stepped.view_mut(),
         };
         let ends = self.step_inner(input, frozen, views)?;
+        // SAFETY: a step that returns Ok has written every element of every output
+        // (each chunk zeroes its share, then writes it).
+        let (observations, rewards, terminated, truncated, elevator_deg, altitude_m, stepped) = unsafe {
+            (
+                observations.assume_init(),
+                rewards.assume_init(),
+                terminated.assume_init(),
+                truncated.assume_init(),
+                elevator_deg.assume_init(),
+                altitude_m.assume_init(),
+                stepped.assume_init(),
+            )
+        };
         Ok(StepBatch {
             observations,
             rewards,
@@ -442,7 +463,7 @@ impl VectorEnv {
                 obs_dim: d,
             });
         };
-        let out = Out {
+        let out = RawOut {
             obs,
             reward,
             terminated,
@@ -452,7 +473,10 @@ impl VectorEnv {
             stepped,
         };
         for (k, chunk) in self.chunks.iter().enumerate() {
-            if let Some(j) = chunk.fresh.iter().position(|&f| f) {
+            // A fold first, which vectorises (`position` scans a byte at a time, a
+            // few percent of a 4096-env step); the one at fault only when there is one.
+            if chunk.fresh.iter().fold(false, |any, &f| any | f) {
+                let j = chunk.fresh.iter().position(|&f| f).unwrap_or(0);
                 return Err(EnvError::NoInitialState {
                     index: k * self.chunk_len + j,
                 });
@@ -489,11 +513,23 @@ impl VectorEnv {
             let offset = k * chunk_len;
             jobs.push((chunk, input.range(offset, offset + m), offset, part));
         }
-        let run = |(chunk, input, offset, part): (&mut Chunk, Input<'_>, usize, Out<'_>)| {
-            chunk.run(rules, input, max_decisions, autoreset, offset, part)
+        let run = |(chunk, input, offset, part): (&mut Chunk, Input<'_>, usize, RawOut<'_>)| {
+            chunk.run(
+                rules,
+                input,
+                max_decisions,
+                autoreset,
+                offset,
+                part.zeroed(),
+            )
         };
         let mut ends = StepEnds::default();
-        for r in pool::run_all(jobs, run) {
+        let results = if self.parallel {
+            pool::run_all(jobs, run)
+        } else {
+            jobs.into_iter().map(run).collect()
+        };
+        for r in results {
             ends.endings.extend(r.endings);
             ends.hungry.extend(r.hungry);
         }

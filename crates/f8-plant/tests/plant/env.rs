@@ -542,10 +542,16 @@ proptest! {
     }
 }
 
-/// Large enough to split over the pool's threads (chunks of unequal length).
+/// 700 sub-envs step as chunks one after the other on the calling thread, 2101 split
+/// over the pool's threads (chunks of unequal length in both).
 #[test]
-fn a_vector_split_over_threads_is_still_bit_for_bit_single_envs() {
-    let n = 2101;
+fn a_vector_split_into_chunks_is_still_bit_for_bit_single_envs() {
+    for n in [700, 2101] {
+        split_vector_matches_singles(n);
+    }
+}
+
+fn split_vector_matches_singles(n: usize) {
     let spec = spec_with(Model::Full, true, 0.01, 3, 0.3);
     let starts: Vec<Vec<PlantState>> = (0..n)
         .map(|i| {
@@ -563,6 +569,73 @@ fn a_vector_split_over_threads_is_still_bit_for_bit_single_envs() {
         .collect();
     for autoreset in [Autoreset::NextStep, Autoreset::SameStep] {
         vector_matches_singles(&spec, n, Some(25), autoreset, &starts, &actions);
+    }
+}
+
+/// `step_into` writes every element of the arrays it is given, whatever they held
+/// (the Python binding hands it numpy's uninitialised `empty` arrays): filled with
+/// NaN and `true` first, they come out as `step`'s own, for a vector small enough for
+/// one chunk, one split into chunks, and one split over threads.
+#[test]
+fn step_into_overwrites_every_output() {
+    use f8_plant::env::StepViews;
+    use ndarray::{Array1, Array2};
+    use std::mem::MaybeUninit;
+    let spec = spec_with(Model::Affine, false, 0.01, 1, 0.3);
+    for n in [5, 700, 2101] {
+        let starts: Vec<PlantState> = (0..4 * n)
+            .map(|k| state((k * 7) as f64 % 40.0, 1.0, -((k % 5) as f64)))
+            .collect();
+        let make = || {
+            let mut v = VectorEnv::new(&spec, n, Some(3), Autoreset::NextStep).unwrap();
+            for i in 0..n {
+                v.push_initial_states(i, &starts[4 * i..4 * i + 4]).unwrap();
+                v.reset_env(i, None).unwrap();
+            }
+            v
+        };
+        let (mut owned, mut into) = (make(), make());
+        for t in 0..5 {
+            let actions: Vec<f64> = (0..n).map(|i| ((i + t) % 7) as f64 / 3.0 - 1.0).collect();
+            let want = owned.step(&actions).unwrap();
+            let nan32 = MaybeUninit::new(f32::NAN);
+            let (nan, yes) = (MaybeUninit::new(f64::NAN), MaybeUninit::new(true));
+            let mut obs = Array2::from_elem((n, want.observations.ncols()), nan32);
+            let mut f = [(); 3].map(|_| Array1::from_elem(n, nan));
+            let mut b = [(); 3].map(|_| Array1::from_elem(n, yes));
+            let [rewards, elevator, altitude] = &mut f;
+            let [terminated, truncated, stepped] = &mut b;
+            let ends = into
+                .step_into(
+                    &actions,
+                    StepViews {
+                        observations: obs.view_mut(),
+                        rewards: rewards.view_mut(),
+                        terminated: terminated.view_mut(),
+                        truncated: truncated.view_mut(),
+                        elevator_deg: elevator.view_mut(),
+                        altitude_m: altitude.view_mut(),
+                        stepped: stepped.view_mut(),
+                    },
+                )
+                .unwrap();
+            // SAFETY: every element was initialised above (and, the test checks,
+            // overwritten by the step).
+            let read =
+                |a: &Array1<MaybeUninit<f64>>| a.map(|x| unsafe { x.assume_init() }.to_bits());
+            let flag = |a: &Array1<MaybeUninit<bool>>| a.map(|x| unsafe { x.assume_init() });
+            let bits = |a: &Array1<f64>| a.map(|x| x.to_bits());
+            assert_eq!(read(rewards), bits(&want.rewards), "n {n} step {t}");
+            assert_eq!(read(elevator), bits(&want.elevator_deg), "n {n} step {t}");
+            assert_eq!(read(altitude), bits(&want.altitude_m), "n {n} step {t}");
+            assert_eq!(flag(terminated), want.terminated, "n {n} step {t}");
+            assert_eq!(flag(truncated), want.truncated, "n {n} step {t}");
+            assert_eq!(flag(stepped), want.stepped, "n {n} step {t}");
+            let o = obs.map(|x| unsafe { x.assume_init() }.to_bits());
+            assert_eq!(o, want.observations.map(|x| x.to_bits()), "n {n} step {t}");
+            assert_eq!(ends.endings, want.endings);
+            assert_eq!(ends.hungry, want.hungry);
+        }
     }
 }
 

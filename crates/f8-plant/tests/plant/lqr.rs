@@ -105,14 +105,17 @@ fn systems() -> impl Strategy<Value = (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>,
         })
 }
 
-/// Controllable enough that the Riccati solution is well conditioned.
+/// Controllable enough that the Riccati solution is well conditioned. At 1e-2 the
+/// discrete solution reached norms of 1e6 (with an eigenvalue of A near -3.8), where
+/// the solver's relative residual, 1.1e-6 to 1.4e-6, failed the bound below in about
+/// one run of 400; at 5e-2 none of 4000 runs did.
 fn controllable(a: &DMatrix<f64>, b: &DMatrix<f64>) -> bool {
     let mut c = DMatrix::zeros(3, 3);
     c.set_column(0, &b.column(0));
     c.set_column(1, &(a * b).column(0));
     c.set_column(2, &(a * a * b).column(0));
     let s = c.singular_values();
-    s.min() > 1e-2 * s.max()
+    s.min() > 5e-2 * s.max()
 }
 
 proptest! {

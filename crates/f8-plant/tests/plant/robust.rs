@@ -530,6 +530,44 @@ fn sub_env_i_is_the_single_env_on_every_instruction_set() {
     }
 }
 
+/// The drawn plants, gusts and sensor noise of a vector split into chunks (600
+/// sub-envs: two, stepped one after the other; 2101: eight, over the pool's threads)
+/// are each sub-env's single env's, bit for bit.
+#[test]
+fn drawn_sub_envs_split_into_chunks_are_the_single_env() {
+    for n in [600usize, 2101] {
+        let starts: Vec<Vec<PlantState>> = (0..n)
+            .map(|i| {
+                (0..4)
+                    .map(|k| state(12.0 + ((i * 5 + k * 7) % 26) as f64, 0.5, -1.0))
+                    .collect()
+            })
+            .collect();
+        let seeds: Vec<Vec<u64>> = (0..n as u64)
+            .map(|i| (0..4).map(|k| 7 * i + 100_000 * k).collect())
+            .collect();
+        let actions: Vec<Vec<f64>> = (0..30)
+            .map(|t| {
+                (0..n)
+                    .map(|i| (0.41 * t as f64 - 0.7 * i as f64).cos())
+                    .collect()
+            })
+            .collect();
+        for id in ["F8StallRobust-v0", "F8StallFault-v0"] {
+            let spec = EnvSpec::builtin(id).unwrap();
+            vector_matches_seeded_singles(
+                &spec,
+                n,
+                Some(12),
+                Autoreset::SameStep,
+                &starts,
+                &seeds,
+                &actions,
+            );
+        }
+    }
+}
+
 /// The robust search reports, per plant, the islands above a failure at trim, as the
 /// nominal one does.
 #[test]
