@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
 """The whole comparison in one command: train everything, solve the optimum, report.
 
-1. ``ac-train train`` (the adaptive critic, the cargo binary) and
-   ``scripts/optimal_control.py`` (the optimal reference), side by side;
+1. ``ac-train train`` (the adaptive critic, the cargo binary);
 2. ``scripts/train_sb3.py``: PPO, SAC, TD3, TQC, CrossQ x 3 seeds at the set-up of
    ``scripts/hyperparams/`` (tuned by ``scripts/tune_sb3.py``), on a local pool or on
-   Ray, the agents under ``<out>/agents/``;
+   Ray, the agents under ``<out>/agents/``; ``scripts/optimal_control.py`` (the
+   optimal reference) on the first core the training leaves idle;
 3. ``scripts/report.py``: the envelopes, tables and figures under ``--out``.
 
     python scripts/compare.py                      # full budgets (the committed results/)
@@ -22,6 +22,7 @@ import argparse
 import json
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -83,6 +84,40 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
+class Background:
+    """A command run beside the training: its wall time kept, and its failure told at
+    once (so the user need not wait for the training to learn of it) and again, as
+    the run's exit, by ``wait``."""
+
+    def __init__(self, cmd: list[str]) -> None:
+        self.cmd, self.wall_s = cmd, 0.0
+        started = time.perf_counter()
+        self.proc = subprocess.Popen(cmd, cwd=ROOT)
+
+        def watch() -> None:
+            code = self.proc.wait()
+            self.wall_s = time.perf_counter() - started
+            if code != 0:
+                print(
+                    f"\n*** {' '.join(cmd)} failed (exit {code}); the report will not run "
+                    "(Ctrl-C stops the training)",
+                    file=sys.stderr,
+                    flush=True,
+                )
+
+        self.watcher = threading.Thread(target=watch, daemon=True)
+        self.watcher.start()
+
+    def kill(self) -> None:
+        self.proc.kill()
+        self.watcher.join()
+
+    def wait(self) -> None:
+        self.watcher.join()
+        if self.proc.returncode != 0:
+            raise SystemExit(f"{' '.join(self.cmd)} failed (exit {self.proc.returncode})")
+
+
 def ac_env_steps(policy_path: Path) -> int:
     """Plant steps of the adaptive critic's training rollouts, from its policy file:
     (pre-training + cycles) x trajectories x rollout length. (The action targets' own
@@ -100,7 +135,7 @@ def main(argv: list[str] | None = None) -> None:
     runs, out = args.runs, args.out
     (runs / "ac").mkdir(parents=True, exist_ok=True)
 
-    # 1. The adaptive critic and the optimal reference, one core each.
+    # 1. The adaptive critic, alone (its training time is one of the results).
     subprocess.run(["cargo", "build", "--release", "-p", "ac-train"], cwd=ROOT, check=True)
     ac_cmd = [str(ROOT / "target" / "release" / "ac-train"), "train"]
     ac_cmd += ["--out", str(runs / "ac" / "policy.json"), "--seed", "0"]
@@ -109,46 +144,61 @@ def main(argv: list[str] | None = None) -> None:
         ac_cmd += ["--config", str(runs / "ac" / "quick.toml")]
     if (runs / "ac" / "policy.json").exists():
         (runs / "ac" / "policy.json").unlink()  # a fresh run, not a resume
+    print("$ " + " ".join(ac_cmd), flush=True)
+    t0 = time.perf_counter()
+    if subprocess.run(ac_cmd, cwd=ROOT).returncode != 0:
+        raise SystemExit(f"{' '.join(ac_cmd)} failed")
+    ac_wall_s = time.perf_counter() - t0
+    write_json_atomically(
+        runs / "ac" / "train.json",
+        {"wall_s": round(ac_wall_s, 2), "env_steps": ac_env_steps(runs / "ac" / "policy.json")},
+    )
+
+    # 2. The stable-baselines3 agents; the optimal reference solves on the first core
+    # that the training leaves idle (its last runs going on on the others), so that it
+    # slows no run and no core waits for it.
     opt_cmd = [sys.executable, str(ROOT / "scripts" / "optimal_control.py")]
     opt_cmd += ["--out", str(out / "optimal.json")]
     if args.quick:
         # The table's alpha0s and the limit only (the cost curve keeps its optimum there).
         opt_cmd += ["--check-horizon-s", "0", "--no-unboxed-limit", "--alpha0-deg"]
         opt_cmd += [str(a) for a in PAPER_ALPHA0_DEG]
-    print("$ " + " ".join(ac_cmd), "\n$ " + " ".join(opt_cmd), flush=True)
-    t0 = time.perf_counter()
-    ac_proc = subprocess.Popen(ac_cmd, cwd=ROOT)
-    opt_proc = subprocess.Popen(opt_cmd, cwd=ROOT)
-    if ac_proc.wait() != 0:
-        opt_proc.kill()
-        raise SystemExit(f"{' '.join(ac_cmd)} failed (exit {ac_proc.returncode})")
-    ac_wall_s = time.perf_counter() - t0
-    write_json_atomically(
-        runs / "ac" / "train.json",
-        {"wall_s": round(ac_wall_s, 2), "env_steps": ac_env_steps(runs / "ac" / "policy.json")},
-    )
-    if opt_proc.wait() != 0:
-        raise SystemExit(f"{' '.join(opt_cmd)} failed (exit {opt_proc.returncode})")
-    phase1_s = time.perf_counter() - started
+    optimal: list[Background] = []
 
-    # 2. The stable-baselines3 agents.
+    def start_optimal() -> None:
+        if not optimal:
+            print("$ " + " ".join(opt_cmd), flush=True)
+            optimal.append(Background(opt_cmd))
+
+    if args.quick:
+        start_optimal()  # the quick training is shorter than the solve: both at once
+
     t0 = time.perf_counter()
     agents = out / "agents"
     # The runs that took longest in the committed run start first (TQC's three take
     # half the training), so the two workers end together.
     jobs = [(a, s) for a in args.algos for s in args.seeds]
-    train_sb3.run_all(
-        jobs if args.quick else longest_first(jobs, ROOT / "results" / "agents"),
-        ray_address=args.ray,
-        workers=args.workers,
-        out_dir=str(agents),
-        hyperparams_dir=str(train_sb3.HYPERPARAMS_DIR),
-        quick=args.quick,
-        max_minutes=args.max_minutes,
-        keep=args.keep,
-        progress_bar=not args.no_progress_bar,
-    )
+    try:
+        train_sb3.run_all(
+            jobs if args.quick else longest_first(jobs, ROOT / "results" / "agents"),
+            ray_address=args.ray,
+            workers=args.workers,
+            on_idle=start_optimal,
+            out_dir=str(agents),
+            hyperparams_dir=str(train_sb3.HYPERPARAMS_DIR),
+            quick=args.quick,
+            max_minutes=args.max_minutes,
+            keep=args.keep,
+            progress_bar=not args.no_progress_bar,
+        )
+    except BaseException:
+        for o in optimal:
+            o.kill()  # no solve left behind by a failed or interrupted training
+        raise
     sb3_s = time.perf_counter() - t0
+    start_optimal()  # (if the callback failed to)
+    optimal[0].wait()  # raises SystemExit if the solve failed
+    optimal_s = optimal[0].wall_s
 
     # 3. The report.
     t0 = time.perf_counter()
@@ -164,6 +214,8 @@ def main(argv: list[str] | None = None) -> None:
             str(out / "optimal.json"),
             "--out",
             str(out),
+            "--workers",
+            str(args.workers),
         ]
     )
     report_s = time.perf_counter() - t0
@@ -172,8 +224,8 @@ def main(argv: list[str] | None = None) -> None:
         "quick": args.quick,
         "ray": args.ray,
         "wall_s": round(time.perf_counter() - started, 1),
-        "ac_train_and_optimal_s": round(phase1_s, 1),
         "ac_train_s": round(ac_wall_s, 1),
+        "optimal_s": round(optimal_s, 1),
         "sb3_training_s": round(sb3_s, 1),
         "report_s": round(report_s, 1),
     }

@@ -44,7 +44,6 @@ from common import (
 
 from f8stall.compare import ENV_ID
 from f8stall.compare.controllers import (
-    CRITERIA,
     Controller,
     adaptive_critic_controller,
     classical_controllers,
@@ -58,7 +57,7 @@ from f8stall.compare.figures import (
     figure_learning_curves,
     line_styles,
 )
-from f8stall.compare.flying import cost_curve, envelope, fly
+from f8stall.compare.flying import cost_curve, curve_of, fly, fly_all
 from f8stall.compare.optimum import Optimum, Transcription
 from f8stall.compare.tables import (
     csv_table,
@@ -82,7 +81,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--optimal", type=Path, default=ROOT / "results" / "optimal.json")
     p.add_argument("--alpha0-deg", type=float, nargs="+", default=list(PAPER_ALPHA0_DEG))
     p.add_argument("--out", type=Path, default=ROOT / "results")
+    p.add_argument(
+        "--workers", type=int, default=2, help="processes that fly the agents (default 2)"
+    )
     args = p.parse_args(argv)
+    if args.workers < 1:
+        p.error(f"--workers {args.workers}: must be at least 1")
     if not args.optimal.is_file():
         p.error(f"--optimal {args.optimal}: no such file (run scripts/optimal_control.py)")
     if args.ac_policy is not None and not args.ac_policy.is_file():
@@ -142,42 +146,50 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     controllers += sb3_controllers(args.agents)
     optimal = optimal_controller(optimum)
 
-    # Envelopes first, by each criterion: each controller is also flown from its strict one.
-    for c in controllers:
-        c.envelopes = {k: envelope(c, k)["alpha0_deg"] for k in CRITERIA}
+    # Each controller's envelopes (by each criterion), its flights from the table's
+    # alpha0s and its strict envelope, and from the cost curve's grid; the SB3 agents
+    # shared with a second process.
+    grid = sorted(set(COST_GRID_DEG) | set(args.alpha0_deg))
+    flown = fly_all(controllers, args.alpha0_deg, grid, workers=args.workers)
+    for c, f in zip(controllers, flown, strict=True):
+        c.envelopes = f.envelopes
         c.envelope_deg = c.envelopes["strict"]
         scores = ", ".join(f"{k} {v:.2f}" for k, v in c.envelopes.items())
         print(f"{c.name}: envelopes {scores} deg", flush=True)
     everyone = [*controllers, optimal]
 
-    # Every controller from the table's alpha0s, then from its envelope (the optimum's:
-    # its feasibility limit, solved first).
+    # The table's rows: every controller from the table's alpha0s, then from its
+    # envelope; the optimum last, from its feasibility limit (solved first), as its J*
+    # solves start warm from the previous one.
     n_table = len(args.alpha0_deg)
     rows: list[dict[str, Any]] = []
     figures: dict[float, list[tuple[Controller, dict[str, Any]]]] = {}
-    for c in everyone:
-        points = list(args.alpha0_deg)
-        if c.envelope_deg and c.kind != "optimal":
-            points.append(c.envelope_deg)
-        if c.kind == "optimal" and optimum.limit_deg is not None:
-            optimum.at(optimum.limit_deg)
-            points.append(optimum.limit_deg)
-        for k, (a, r) in enumerate(zip(points, fly(c, points, history=True), strict=True)):
+
+    def add_rows(c: Controller, points: list[float], flights: list[Any]) -> None:
+        for k, (a, r) in enumerate(zip(points, flights, strict=True)):
             if r is None:
                 continue
             rows.append(table_row(c, a, r, optimum.at(a), at_envelope=k >= n_table))
             if k < n_table:
                 figures.setdefault(a, []).append((c, r))
 
-    # Cost against alpha0 on a grid (the optimum where it was solved).
-    grid = sorted(set(COST_GRID_DEG) | set(args.alpha0_deg))
-    curves = {c.name: cost_curve(c, grid, optimum) for c in everyone}
+    for c, f in zip(controllers, flown, strict=True):
+        add_rows(c, [*args.alpha0_deg, c.envelope_deg][: len(f.flights)], f.flights)
+    points = list(args.alpha0_deg)
+    if optimum.limit_deg is not None:
+        optimum.at(optimum.limit_deg)
+        points.append(optimum.limit_deg)
+    add_rows(optimal, points, fly(optimal, points, history=True))
+
+    # Cost against alpha0 on the grid (the optimum where it was solved).
+    curves = {c.name: curve_of(grid, f.curve) for c, f in zip(controllers, flown, strict=True)}
+    curves[optimal.name] = cost_curve(optimal, grid, optimum)
 
     out = args.out
     (out / "figures").mkdir(parents=True, exist_ok=True)
     styles = line_styles(everyone)
-    for a, flown in figures.items():
-        figure_alpha0(a, flown, styles, out / "figures" / f"alpha0_{a:g}.png")
+    for a, at_a in figures.items():
+        figure_alpha0(a, at_a, styles, out / "figures" / f"alpha0_{a:g}.png")
     figure_envelope(everyone, optimum, styles, out / "figures" / "envelope.png")
     figure_cost(curves, styles, out / "figures" / "cost_vs_alpha0.png")
     learning = learning_curves(controllers)

@@ -273,12 +273,32 @@ class Agent:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        return self.model.predict(
-            self.normalize(observation),
-            state=state,
-            episode_start=episode_start,
-            deterministic=deterministic,
-        )
+        """SB3's ``BasePolicy.predict`` on the normalised observation, the same
+        arithmetic and so the same actions, but without its per-call switch to
+        evaluation mode: that walks every module of the policy and took a quarter of
+        an envelope search's time. The switch is made here whenever the policy is not
+        in evaluation mode (after loading, or after ``model.learn`` or
+        ``policy.train()`` turned it back); a submodule put in training mode by hand
+        (``policy.actor.train()``) needs ``policy.set_training_mode(False)`` again."""
+        import torch as th
+        from gymnasium import spaces
+
+        policy = self.model.policy
+        if policy.training:
+            policy.set_training_mode(False)
+        obs_tensor, vectorized = policy.obs_to_tensor(self.normalize(observation))
+        with th.no_grad():
+            actions = policy._predict(obs_tensor, deterministic=deterministic)
+        actions = actions.cpu().numpy().reshape((-1, *policy.action_space.shape))
+        if isinstance(policy.action_space, spaces.Box):
+            if policy.squash_output:
+                actions = policy.unscale_action(actions)
+            else:
+                low, high = policy.action_space.low, policy.action_space.high
+                actions = np.clip(actions, low, high)
+        if not vectorized:
+            actions = actions.squeeze(axis=0)
+        return actions, state
 
     def __repr__(self) -> str:
         return (

@@ -11,6 +11,9 @@ from __future__ import annotations
 import math
 import tempfile
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -18,12 +21,12 @@ import numpy as np
 
 import f8stall
 from f8stall.compare import ENV_ID
-from f8stall.compare.controllers import AcTrainCli, Controller, OpenLoopPolicy
+from f8stall.compare.controllers import CRITERIA, AcTrainCli, Controller, OpenLoopPolicy
 from f8stall.compare.optimum import Optimum
 from f8stall.protocol import Predictor, decision_kwargs
 from f8stall.vector import F8StallVectorEnv
 
-__all__ = ["cost_curve", "envelope", "fly", "fly_batch"]
+__all__ = ["Flown", "cost_curve", "envelope", "fly", "fly_all", "fly_batch", "fly_controller"]
 
 SCAN_STEP_DEG, MAX_ALPHA0_DEG, RESOLUTION_DEG = 0.05, 45.0, 0.01
 
@@ -180,10 +183,86 @@ def cost_curve(
     if controller.kind == "optimal":
         maybe = [(a, optimum.at(a, solve=False)) for a in grid]
         pts = [(a, j) for a, j in maybe if j is not None]
-    else:
-        pts = [
-            (a, r["cost"])
-            for a, r in zip(grid, fly(controller, grid, False), strict=True)
-            if r is not None and r["recovered"]
-        ]
+        return [a for a, _ in pts], [j for _, j in pts]
+    return curve_of(grid, fly(controller, grid, False))
+
+
+def curve_of(
+    grid: Sequence[float], flights: Sequence[Flight | None]
+) -> tuple[list[float], list[float]]:
+    """J against alpha0 from the flights on ``grid``, where they recover."""
+    pts = [(a, r["cost"]) for a, r in zip(grid, flights, strict=True) if r and r["recovered"]]
     return [a for a, _ in pts], [j for _, j in pts]
+
+
+@dataclass
+class Flown:
+    """What the report flies of one controller: its envelope by each criterion, its
+    flights with their time histories from the table's alpha0s and then from its
+    strict envelope (where that is above 0), and its flights on the cost grid."""
+
+    envelopes: dict[str, float]
+    flights: list[Flight | None]
+    curve: list[Flight | None]
+
+
+def fly_controller(
+    controller: Controller, alpha0_deg: Sequence[float], grid: Sequence[float]
+) -> Flown:
+    envelopes = {k: envelope(controller, k)["alpha0_deg"] for k in CRITERIA}
+    points = list(alpha0_deg)
+    if envelopes["strict"]:
+        points.append(envelopes["strict"])
+    return Flown(envelopes, fly(controller, points, history=True), fly(controller, grid, False))
+
+
+def _fly_agents(
+    paths: Sequence[Path], alpha0_deg: Sequence[float], grid: Sequence[float]
+) -> list[Flown]:
+    """``fly_controller`` of the agents saved under ``paths``, in a worker process."""
+    import torch
+
+    from f8stall.sb3 import load_agent
+
+    torch.set_num_threads(1)
+    flown = []
+    for path in paths:
+        agent = load_agent(path)
+        flown.append(fly_controller(Controller(str(path), "sb3", agent), alpha0_deg, grid))
+    return flown
+
+
+def fly_all(
+    controllers: Sequence[Controller],
+    alpha0_deg: Sequence[float],
+    grid: Sequence[float],
+    workers: int = 1,
+) -> list[Flown]:
+    """``fly_controller`` of each controller, in order. With ``workers`` > 1 every
+    ``workers``-th SB3 agent from the second on (where most of the time goes: torch's
+    forward passes) flies in one of ``workers - 1`` spawned processes, which load it
+    from its folder; the same flights, since each is a function of the policy alone."""
+    agents = [i for i, c in enumerate(controllers) if c.kind == "sb3" and c.agent_path is not None]
+    shares = {w: agents[w::workers] for w in range(1, workers)} if workers > 1 else {}
+    away = {i for share in shares.values() for i in share}
+    results: dict[int, Flown] = {}
+    if not any(shares.values()):
+        return [fly_controller(c, alpha0_deg, grid) for c in controllers]
+    # spawn: torch and a forked parent do not mix.
+    with ProcessPoolExecutor(max_workers=len(shares), mp_context=get_context("spawn")) as pool:
+        futures = {
+            w: pool.submit(
+                _fly_agents,
+                [controllers[i].agent_path for i in share],
+                list(alpha0_deg),
+                list(grid),
+            )
+            for w, share in shares.items()
+            if share
+        }
+        for i, c in enumerate(controllers):
+            if i not in away:
+                results[i] = fly_controller(c, alpha0_deg, grid)
+        for w, future in futures.items():
+            results.update(zip(shares[w], future.result(), strict=True))
+    return [results[i] for i in range(len(controllers))]

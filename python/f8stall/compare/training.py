@@ -18,8 +18,9 @@ import csv
 import json
 import math
 import os
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
@@ -307,12 +308,19 @@ def run_all(
     jobs: Sequence[tuple[str, int]],
     ray_address: str | None = None,
     workers: int = 2,
+    on_idle: Callable[[], None] | None = None,
     **kwargs: Any,
 ) -> list[dict[str, Any]]:
     """``train_one(algo, seed, **kwargs)`` for each job: on a local process pool of
     ``workers``, or on Ray (``"local"`` starts one with ``workers`` CPUs, anything else
-    is a cluster's address; every node needs the package installed)."""
+    is a cluster's address; every node needs the package installed).
+
+    ``on_idle`` is called once, as soon as a worker of the local pool has no job left
+    to take (the last jobs running on the others), so that other work can use its
+    core; on Ray, or with one worker, once the jobs are done. It must return at once
+    (it runs on the pool's thread)."""
     print(f"{len(jobs)} runs: {', '.join(f'{a}-seed{s}' for a, s in jobs)}", flush=True)
+    idle = _Once(on_idle)
     # The workers inherit the pinned kernels (f8stall.compare.kernels).
     pin_cpu_kernels()
     if ray_address is not None:
@@ -321,12 +329,59 @@ def run_all(
         start_ray(ray_address, workers)
         try:
             remote = ray.remote(num_cpus=1)(train_one)
-            return ray.get([remote.remote(a, s, **kwargs) for a, s in jobs])
+            records = ray.get([remote.remote(a, s, **kwargs) for a, s in jobs])
         finally:
             ray.shutdown()
+        idle()
+        return records
     if workers == 1:
-        return [train_one(a, s, **kwargs) for a, s in jobs]
+        records = [train_one(a, s, **kwargs) for a, s in jobs]
+        idle()
+        return records
+    return _run_on_pool(train_one, jobs, workers, idle, kwargs)
+
+
+def _run_on_pool(
+    fn: Callable[..., Any],
+    jobs: Sequence[tuple[Any, ...]],
+    workers: int,
+    idle: Callable[[], None],
+    kwargs: dict[str, Any],
+) -> list[Any]:
+    """``fn(*job, **kwargs)`` for each job on a pool of ``workers`` spawned processes,
+    in order; ``idle()`` once a worker has no job left to take, and again at the end
+    (``run_all`` passes a callback that acts only the first time)."""
     # spawn: torch and a forked parent do not mix.
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        futures = [pool.submit(train_one, a, s, **kwargs) for a, s in jobs]
-        return [f.result() for f in futures]
+        futures = [pool.submit(fn, *job, **kwargs) for job in jobs]
+        unfinished = len(futures)
+        lock = threading.Lock()
+
+        def one_done(_: Any) -> None:
+            nonlocal unfinished
+            with lock:
+                unfinished -= 1
+                a_worker_idles = unfinished < workers
+            if a_worker_idles:
+                idle()
+
+        if unfinished < workers:
+            idle()
+        for f in futures:
+            f.add_done_callback(one_done)
+        records = [f.result() for f in futures]
+    idle()
+    return records
+
+
+class _Once:
+    """A callback called at most once, from any thread."""
+
+    def __init__(self, callback: Callable[[], None] | None) -> None:
+        self.callback, self.lock = callback, threading.Lock()
+
+    def __call__(self) -> None:
+        with self.lock:
+            callback, self.callback = self.callback, None
+        if callback is not None:
+            callback()
