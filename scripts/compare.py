@@ -90,14 +90,14 @@ class Background:
     the run's exit, by ``wait``."""
 
     def __init__(self, cmd: list[str]) -> None:
-        self.cmd, self.wall_s = cmd, 0.0
+        self.cmd, self.wall_s, self.killed = cmd, 0.0, False
         started = time.perf_counter()
         self.proc = subprocess.Popen(cmd, cwd=ROOT)
 
         def watch() -> None:
             code = self.proc.wait()
             self.wall_s = time.perf_counter() - started
-            if code != 0:
+            if code != 0 and not self.killed:
                 print(
                     f"\n*** {' '.join(cmd)} failed (exit {code}); the report will not run "
                     "(Ctrl-C stops the training)",
@@ -109,6 +109,7 @@ class Background:
         self.watcher.start()
 
     def kill(self) -> None:
+        self.killed = True
         self.proc.kill()
         self.watcher.join()
 

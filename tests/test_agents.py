@@ -162,6 +162,44 @@ def test_a_saved_agent_flies_raw_observations_at_its_decision_interval(tmp_path,
     assert f8stall.run_protocol(agent, alpha0_deg=30.0, action_repeat=1)["cost"] != info["cost"]
 
 
+@pytest.mark.parametrize("algo", ALGOS)
+def test_an_agents_predict_is_sb3s_bit_for_bit_in_evaluation_mode(algo):
+    """``Agent.predict`` skips SB3's per-call switch to evaluation mode: its actions are
+    still SB3's own, one observation or many, deterministic or sampled; and a policy
+    put back in training mode (CrossQ's batch renormalisation flies otherwise there)
+    is switched back before it flies."""
+    import torch
+
+    from f8stall.sb3 import load_agent
+
+    agent = load_agent(ROOT / "results" / "agents" / f"{algo}-seed0")
+    policy = agent.model.policy
+    rng = np.random.default_rng(7)
+
+    def sb3(obs, deterministic=True):
+        return agent.model.predict(agent.normalize(obs), deterministic=deterministic)[0]
+
+    for shape in [(3,), (1, 3), (17, 3)]:
+        obs = (rng.normal(size=shape) * [0.3, 0.2, 0.5]).astype(np.float32)
+        ours = agent.predict(obs)[0]
+        assert ours.shape == sb3(obs).shape and ours.dtype == sb3(obs).dtype
+        np.testing.assert_array_equal(ours, sb3(obs))
+        torch.manual_seed(3)
+        sampled = agent.predict(obs, deterministic=False)[0]
+        torch.manual_seed(3)
+        np.testing.assert_array_equal(sampled, sb3(obs, deterministic=False))
+        policy.set_training_mode(True)
+        np.testing.assert_array_equal(agent.predict(obs)[0], sb3(obs))
+        assert not policy.training
+        policy.train()  # torch's own switch
+        np.testing.assert_array_equal(agent.predict(obs)[0], sb3(obs))
+        assert not policy.training
+    # The state passes through, as SB3's does for a policy without one.
+    assert agent.predict(np.zeros(3, np.float32), state="kept")[1] == "kept"
+    with pytest.raises(ValueError):  # SB3's own check of the shape
+        agent.predict(np.zeros((2, 4), np.float32))
+
+
 def test_agent_folders_that_are_not_whole_are_refused_by_name(tmp_path):
     from f8stall.sb3 import load_agent
 
@@ -528,6 +566,47 @@ def test_the_longest_recorded_runs_start_first_and_unrecorded_ones_before_them(t
         ("td3", 0),
         ("ppo", 0),
     ]
+
+
+def _wait_for(flag: str, timeout_s: float) -> bool:
+    """A pool job: whether ``flag`` came to exist within ``timeout_s``."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if Path(flag).exists():
+            return True
+        time.sleep(0.01)
+    return Path(flag).exists()
+
+
+def test_the_pool_calls_on_idle_once_when_a_worker_has_no_job_left(tmp_path):
+    """What ``compare.py`` starts the optimal solve by: ``on_idle`` fires when a worker
+    of the pool has nothing left to take, not before, and once."""
+    calls = []
+
+    def idle_then(flag):
+        def idle():
+            calls.append(flag)
+            (tmp_path / flag).touch()
+
+        return training._Once(idle)
+
+    # One quick job beside one that waits for the flag: the quick one's end leaves a
+    # worker idle, and the callback releases the other.
+    flag = str(tmp_path / "a")
+    jobs = [(str(tmp_path / "none"), 0.0), (flag, 60.0)]
+    assert training._run_on_pool(_wait_for, jobs, 2, idle_then("a"), {}) == [False, True]
+    assert calls == ["a"]
+    # Two jobs wait on both workers with a third queued: no worker idles until both
+    # give up, so the flag comes too late for them and in time for the third.
+    flag = str(tmp_path / "b")
+    jobs = [(flag, 2.0), (flag, 2.0), (flag, 60.0)]
+    assert training._run_on_pool(_wait_for, jobs, 2, idle_then("b"), {}) == [False, False, True]
+    assert calls == ["a", "b"]
+    # Fewer jobs than workers: idle from the start.
+    flag = str(tmp_path / "c")
+    assert training._run_on_pool(_wait_for, [(flag, 60.0)], 2, idle_then("c"), {}) == [True]
 
 
 def test_a_study_whose_yaml_is_not_a_point_of_its_space_is_refused_by_name(tmp_path):

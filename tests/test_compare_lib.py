@@ -306,6 +306,33 @@ def test_the_open_loop_replay_of_a_law_pays_its_cost():
     assert p.predict(obs, episode_start=np.array([True]))[0].item() == first[0]
 
 
+@pytest.mark.slow
+def test_the_agents_flown_on_two_processes_are_flown_as_on_one(tmp_path):
+    """``fly_all`` sends every second agent to a spawned process, which loads it from
+    its folder: the envelopes and flights, time histories included, are those of one
+    process, in the controllers' order."""
+    from f8stall.compare.controllers import sb3_controllers
+
+    for name in ("ppo-seed1", "tqc-seed1", "crossq-seed0"):
+        (tmp_path / name).symlink_to(ROOT / "results" / "agents" / name)
+    controllers = [classical_controllers()[2], *sb3_controllers(tmp_path)]
+    alpha0, grid = [25.69, 30.0], [20.0, 30.0, 36.0]
+    one = flying.fly_all(controllers, alpha0, grid, workers=1)
+    two = flying.fly_all(controllers, alpha0, grid, workers=2)
+    assert [f.envelopes for f in two] == [f.envelopes for f in one]
+    assert one[2].envelopes["strict"] > 30.0  # TQC seed 1: flown from its envelope too
+    for a, b in zip(one, two, strict=True):
+        assert len(a.flights) == len(b.flights) == 2 + (a.envelopes["strict"] > 0)
+        for x, y in zip([*a.flights, *a.curve], [*b.flights, *b.curve], strict=True):
+            assert x.keys() == y.keys()
+            for k in x:
+                if k == "history":
+                    for column in x[k]:
+                        np.testing.assert_array_equal(x[k][column], y[k][column])
+                else:
+                    assert x[k] == y[k], k
+
+
 def test_cost_curve_keeps_the_recovered_points(tmp_path):
     linear = classical_controllers()[0]
     grid = [20.0, 25.0, 27.5]

@@ -216,10 +216,22 @@ def test_optimal_horizon_settles():
     assert np.abs(xs[-1]).max() < 1e-6
 
 
+def test_timing_records_each_phase(quick):
+    timing = json.loads((quick["out"] / "timing.json").read_text())
+    phases = ("ac_train_s", "optimal_s", "sb3_training_s", "report_s")
+    assert all(timing[k] > 0 for k in phases), timing
+    # The solve runs beside the training, the rest one after the other.
+    serial = timing["ac_train_s"] + timing["sb3_training_s"] + timing["report_s"]
+    assert serial <= timing["wall_s"] < serial + timing["optimal_s"] + 30.0
+
+
 def test_bad_arguments_are_named(tmp_path, capsys):
     with pytest.raises(SystemExit):
         report.parse_args(["--optimal", str(tmp_path / "missing.json")])
     assert "missing.json" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        report.parse_args(["--workers", "0"])
+    assert "--workers 0" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         train_sb3.parse_args(["--algos", "dqn"])
     assert "dqn" in capsys.readouterr().err
