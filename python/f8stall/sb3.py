@@ -35,6 +35,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env.base_vec_env import (
@@ -280,9 +281,6 @@ class Agent:
         in evaluation mode (after loading, or after ``model.learn`` or
         ``policy.train()`` turned it back); a submodule put in training mode by hand
         (``policy.actor.train()``) needs ``policy.set_training_mode(False)`` again."""
-        import torch as th
-        from gymnasium import spaces
-
         policy = self.model.policy
         if policy.training:
             policy.set_training_mode(False)
@@ -290,7 +288,7 @@ class Agent:
         with th.no_grad():
             actions = policy._predict(obs_tensor, deterministic=deterministic)
         actions = actions.cpu().numpy().reshape((-1, *policy.action_space.shape))
-        if isinstance(policy.action_space, spaces.Box):
+        if isinstance(policy.action_space, gym.spaces.Box):
             if policy.squash_output:
                 actions = policy.unscale_action(actions)
             else:
