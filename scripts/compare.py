@@ -12,6 +12,8 @@
     python scripts/compare.py --quick --out /tmp/q # the pipeline in a couple of minutes
     python scripts/compare.py --ray local          # the SB3 runs through a local Ray
     python scripts/compare.py --ray HOST:6379      # ... or through a Ray cluster
+    python scripts/compare.py --resume             # after an interruption: the agents
+                                                   # saved whole are kept, the rest trained
 
 The adaptive critic's run goes under ``--runs``, everything else under ``--out``.
 """
@@ -30,7 +32,7 @@ import report
 import train_sb3
 from common import PAPER_ALPHA0_DEG, ROOT, write_json_atomically, write_text_atomically
 
-from f8stall.compare.training import longest_first
+from f8stall.compare.training import longest_first, trained_already
 
 # --quick: the adaptive critic's configuration cut to two small cycles.
 AC_QUICK_CONFIG = """\
@@ -63,6 +65,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default="best",
         help="each SB3 run's saved policy: its best evaluation (default, as in results/) or "
         "the last (scripts/train_sb3.py --keep)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the SB3 agents under --out/agents that are whole and were trained with "
+        "the same set-up, and train the rest (the adaptive critic, the optimum and the "
+        "report are always made again)",
     )
     p.add_argument("--no-progress-bar", action="store_true")
     args = p.parse_args(argv)
@@ -179,18 +188,23 @@ def main(argv: list[str] | None = None) -> None:
     # The runs that took longest in the committed run start first (TQC's three take
     # half the training), so the two workers end together.
     jobs = [(a, s) for a in args.algos for s in args.seeds]
+    train_kwargs = dict(
+        out_dir=str(agents),
+        hyperparams_dir=str(train_sb3.HYPERPARAMS_DIR),
+        quick=args.quick,
+        max_minutes=args.max_minutes,
+        keep=args.keep,
+    )
+    resumed = list(trained_already(jobs, **train_kwargs)) if args.resume else []
     try:
         train_sb3.run_all(
             jobs if args.quick else longest_first(jobs, ROOT / "results" / "agents"),
             ray_address=args.ray,
             workers=args.workers,
             on_idle=start_optimal,
-            out_dir=str(agents),
-            hyperparams_dir=str(train_sb3.HYPERPARAMS_DIR),
-            quick=args.quick,
-            max_minutes=args.max_minutes,
-            keep=args.keep,
             progress_bar=not args.no_progress_bar,
+            resume=args.resume,
+            **train_kwargs,
         )
     except BaseException:
         for o in optimal:
@@ -228,6 +242,8 @@ def main(argv: list[str] | None = None) -> None:
         "ac_train_s": round(ac_wall_s, 1),
         "optimal_s": round(optimal_s, 1),
         "sb3_training_s": round(sb3_s, 1),
+        # Kept from an earlier run (--resume), not trained in this one's time.
+        "resumed_runs": [f"{a}-seed{s}" for a, s in resumed],
         "report_s": round(report_s, 1),
     }
     write_json_atomically(out / "timing.json", timing)

@@ -61,6 +61,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="the policy saved: the best evaluation on the learning curve's fixed starts "
         "(default; strict, then practical successes; as the zoo's best_model) or the last",
     )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="skip the runs whose agent is under --out already, whole and trained with the "
+        "same set-up (an interrupted run, started again)",
+    )
     p.add_argument("--no-progress-bar", action="store_true")
     args = p.parse_args(argv)
     unknown = [a for a in args.algos if a not in ALGORITHMS]
@@ -99,6 +105,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         max_steps=args.max_steps,
         keep=args.keep,
         progress_bar=not args.no_progress_bar,
+        resume=args.resume,
     )
     for r in records:
         f, k = r["final"], r["kept"]

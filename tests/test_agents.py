@@ -682,3 +682,69 @@ def test_a_run_that_keeps_its_best_evaluation_saves_that_policy(tmp_path, monkey
     assert first["kept"]["env_steps"] == curve[0]["env_steps"] < curve[-1]["env_steps"]
     assert flown == {k: curve[0][k] for k in flown}
     assert flown["mean_cost"] != final_flown["mean_cost"]
+
+
+def test_a_resumed_run_keeps_a_whole_agent_of_the_same_set_up_and_trains_the_rest(
+    tmp_path, monkeypatch, capsys
+):
+    """``run_all(resume=True)`` (``train_sb3.py`` / ``compare.py --resume``): a folder
+    whose agent is whole and of this very set-up is read back, not trained; another
+    set-up, a missing file, an unreadable record or a run interrupted while training
+    over it are trained again, and say why."""
+    import f8stall.sb3
+
+    out = tmp_path / "agents"
+    setup = dict(out_dir=str(out), hyperparams_dir=str(HYPERPARAMS), quick=True, evaluations=2)
+    [first] = training.run_all([("ppo", 0)], workers=1, progress_bar=False, **setup)
+    folder = out / "ppo-seed0"
+    manifest = folder / "agent.json"
+    stamp = (manifest.read_bytes(), manifest.stat().st_mtime_ns)
+
+    def no_training(*args, **kwargs):
+        raise AssertionError(f"trained again: {args}")
+
+    monkeypatch.setattr(training, "train_one", no_training)
+    [again] = training.run_all([("ppo", 0)], workers=1, resume=True, **setup)
+    assert again == json.loads(manifest.read_text())
+    assert {k: again[k] for k in first} == first
+    assert (manifest.read_bytes(), manifest.stat().st_mtime_ns) == stamp
+    assert "resuming: 1 of 1 runs trained already (ppo-seed0)" in capsys.readouterr().out
+
+    # Any other set-up is not this agent, and the message names what differs.
+    for change, named in [
+        ({"evaluations": 3}, "evaluations"),
+        ({"overrides": {"gamma": 0.9}}, "hyperparams.gamma"),
+        ({"quick": False}, "quick"),
+        ({"keep": "best"}, "keep"),
+        ({"max_steps": 100}, "max_steps"),
+    ]:
+        record, why = training.trained_record("ppo", 0, **{**setup, **change})
+        assert record is None and named in why, (change, why)
+    assert training.trained_record("ppo", 1, **setup) == (None, "no whole agent there")
+
+    # A missing model or an unreadable record: trained again, said so.
+    calls = []
+    monkeypatch.setattr(training, "train_one", lambda a, s, **kw: calls.append((a, s)) or {})
+    model = (folder / "model.zip").read_bytes()
+    (folder / "model.zip").unlink()
+    training.run_all([("ppo", 0)], workers=1, resume=True, **setup)
+    assert calls == [("ppo", 0)]
+    assert "ppo-seed0: its model.zip is missing: training it again" in capsys.readouterr().out
+    (folder / "model.zip").write_bytes(model)
+    manifest.write_text('{"algo": "ppo", "seed"')
+    record, why = training.trained_record("ppo", 0, **setup)
+    assert record is None and why.startswith("its agent.json is unreadable"), why
+
+    # A run interrupted while it trains over the folder leaves no agent that passes
+    # for whole: its agent.json goes first.
+    manifest.write_bytes(stamp[0])
+    assert training.trained_record("ppo", 0, **setup)[0] is not None
+    monkeypatch.undo()
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(f8stall.sb3, "F8StallSB3VecEnv", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        training.train_one("ppo", 0, progress_bar=False, **setup)
+    assert training.trained_record("ppo", 0, **setup) == (None, "no whole agent there")

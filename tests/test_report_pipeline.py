@@ -225,6 +225,40 @@ def test_timing_records_each_phase(quick):
     assert serial <= timing["wall_s"] < serial + timing["optimal_s"] + 30.0
 
 
+def test_a_resumed_pipeline_trains_only_the_agents_it_does_not_find_whole(quick, tmp_path):
+    """``compare.py --resume`` after a run interrupted in its training: the agents that
+    were saved whole are kept as they are, the one that was not is trained again (to
+    the same policy: same seed), and the report is made over all of them."""
+    import shutil
+
+    out, runs = tmp_path / "results", tmp_path / "runs"
+    shutil.copytree(quick["out"] / "agents", out / "agents")
+    # The interruption: TD3's agent was being written (agent.json goes last).
+    (out / "agents" / "td3-seed0" / "agent.json").unlink()
+    kept = {
+        p.parent.name: (p.read_bytes(), p.stat().st_mtime_ns)
+        for p in (out / "agents").glob("*/model.zip")
+        if p.parent.name != "td3-seed0"
+    }
+    compare.main(
+        ["--quick", "--resume", "--out", str(out), "--runs", str(runs), "--no-progress-bar"]
+    )
+    timing = json.loads((out / "timing.json").read_text())
+    assert sorted(timing["resumed_runs"]) == sorted(kept)
+    for name, stamp in kept.items():
+        model = out / "agents" / name / "model.zip"
+        assert (model.read_bytes(), model.stat().st_mtime_ns) == stamp, name
+    retrained = json.loads((out / "agents" / "td3-seed0" / "agent.json").read_text())
+    original = json.loads((quick["out"] / "agents" / "td3-seed0" / "agent.json").read_text())
+    times = ("train_wall_s", "eval_wall_s", "final", "kept")
+    assert {k: v for k, v in retrained.items() if k not in times} == {
+        k: v for k, v in original.items() if k not in times
+    }
+    assert retrained["final"]["mean_cost"] == original["final"]["mean_cost"]
+    rows = list(csv.DictReader((out / "table.csv").open()))
+    assert {r["controller"] for r in rows} == set(CONTROLLERS)
+
+
 def test_bad_arguments_are_named(tmp_path, capsys):
     with pytest.raises(SystemExit):
         report.parse_args(["--optimal", str(tmp_path / "missing.json")])

@@ -48,6 +48,8 @@ __all__ = [
     "run_all",
     "success_rates",
     "train_one",
+    "trained_already",
+    "trained_record",
 ]
 
 # The learning curve's fixed starts: every 2 deg over the stall region's span.
@@ -151,10 +153,7 @@ def train_one(
 
     # One thread per run: the runs themselves are the parallelism.
     torch.set_num_threads(1)
-    hp = load_hyperparams(algo, Path(hyperparams_dir), env_id)
-    hp.update(overrides or {})
-    if quick:
-        hp.update(QUICK[algo])
+    hp = _hyperparams(algo, hyperparams_dir, env_id, overrides, quick)
     # The YAML's own callbacks (the zoo's `callback:` key), made before any work so that
     # a bad one fails first; they run beside the learning curve's.
     named = callbacks(hp)
@@ -163,6 +162,9 @@ def train_one(
         named.append(StopAtEnvSteps(max_steps))
     folder = agent_dir(out_dir, algo, seed)
     folder.mkdir(parents=True, exist_ok=True)
+    # The folder holds no whole agent until this run's is saved: an older agent.json
+    # beside this run's learning curve would pass for one (``trained_record``).
+    (folder / "agent.json").unlink(missing_ok=True)
 
     # The env: N native plants with the YAML's set-up, optionally normalised.
     env_kwargs = dict(hp["env_kwargs"])
@@ -187,7 +189,8 @@ def train_one(
         "env_kwargs": env_kwargs,
         "action_repeat": action_repeat,
         "quick": quick,
-        "hyperparams": {k: v if _plain(v) else str(v) for k, v in hp.items()},
+        "hyperparams": _recorded(hp),
+        "evaluations": evaluations,
     }
 
     # The learning curve: the policy as it stands, flown through the protocol.
@@ -288,6 +291,90 @@ def _plain(v: Any) -> bool:
     return isinstance(v, (int, float, str, bool, dict, list)) or v is None
 
 
+def _hyperparams(
+    algo: str,
+    hyperparams_dir: str,
+    env_id: str,
+    overrides: dict[str, Any] | None,
+    quick: bool,
+) -> dict[str, Any]:
+    """A run's hyperparameters: the YAML's, then ``overrides``, then the quick budget."""
+    hp = load_hyperparams(algo, Path(hyperparams_dir), env_id)
+    hp.update(overrides or {})
+    if quick:
+        hp.update(QUICK[algo])
+    return hp
+
+
+def _recorded(hp: dict[str, Any]) -> dict[str, Any]:
+    """``hp`` as a record keeps it (the zoo's objects as their text)."""
+    return {k: v if _plain(v) else str(v) for k, v in hp.items()}
+
+
+def trained_record(
+    algo: str,
+    seed: int,
+    out_dir: str,
+    hyperparams_dir: str,
+    quick: bool = False,
+    max_minutes: float | None = None,
+    env_id: str = "F8Stall-v0",
+    overrides: dict[str, Any] | None = None,
+    evaluations: int = 20,
+    max_steps: int | None = None,
+    keep: str = "final",
+    **_: Any,
+) -> tuple[dict[str, Any] | None, str]:
+    """The record of the agent that ``train_one`` with these arguments would leave, if
+    a whole one is under ``out_dir`` already (its ``agent.json``, written last, and its
+    model), trained with the same set-up: the same hyperparameters (the YAML as it is
+    now), env, seed, budget caps, evaluations and ``keep``. Else ``None`` and why not.
+    (The code that trained it is not compared: resume only runs of this checkout.)"""
+    folder = agent_dir(out_dir, algo, seed)
+    try:
+        record = json.loads((folder / "agent.json").read_text())
+    except FileNotFoundError:
+        return None, "no whole agent there"
+    except (OSError, ValueError) as e:
+        return None, f"its agent.json is unreadable ({e})"
+    if not isinstance(record, dict):
+        return None, "its agent.json is not a record"
+    hp = _hyperparams(algo, hyperparams_dir, env_id, overrides, quick)
+    # Compared as JSON keeps them (tuples as lists, keys as text).
+    wanted = json.loads(
+        json.dumps(
+            {
+                "algo": algo,
+                "seed": seed,
+                "env_id": env_id,
+                "quick": quick,
+                "hyperparams": _recorded(hp),
+                "evaluations": evaluations,
+                "max_minutes": max_minutes,
+                "max_steps": max_steps,
+                "keep": keep,
+            }
+        )
+    )
+    # Records from before "evaluations" was kept were made with the default.
+    have = {k: record.get(k, 20 if k == "evaluations" else None) for k in wanted}
+    differ = [k for k in wanted if have[k] != wanted[k]]
+    if "hyperparams" in differ and isinstance(have["hyperparams"], dict):
+        keys = sorted(set(have["hyperparams"]) | set(wanted["hyperparams"]))
+        differ.remove("hyperparams")
+        differ += [
+            f"hyperparams.{k}"
+            for k in keys
+            if have["hyperparams"].get(k) != wanted["hyperparams"].get(k)
+        ]
+    if differ:
+        return None, f"trained with another set-up ({', '.join(differ)} differ)"
+    for name in (record.get("model"), record.get("vecnormalize")):
+        if name is not None and not (folder / str(name)).is_file():
+            return None, f"its {name} is missing"
+    return record, "trained already"
+
+
 def longest_first(jobs: Sequence[tuple[str, int]], recorded: Path | str) -> list[tuple[str, int]]:
     """``jobs`` with the longest first, by each run's ``train_wall_s`` in the agents
     under ``recorded`` (an earlier run's folder), so that a pool's workers finish
@@ -309,6 +396,7 @@ def run_all(
     ray_address: str | None = None,
     workers: int = 2,
     on_idle: Callable[[], None] | None = None,
+    resume: bool = False,
     **kwargs: Any,
 ) -> list[dict[str, Any]]:
     """``train_one(algo, seed, **kwargs)`` for each job: on a local process pool of
@@ -318,9 +406,48 @@ def run_all(
     ``on_idle`` is called once, as soon as a worker of the local pool has no job left
     to take (the last jobs running on the others), so that other work can use its
     core; on Ray, or with one worker, once the jobs are done. It must return at once
-    (it runs on the pool's thread)."""
-    print(f"{len(jobs)} runs: {', '.join(f'{a}-seed{s}' for a, s in jobs)}", flush=True)
+    (it runs on the pool's thread).
+
+    ``resume``: a job whose agent is already under ``out_dir``, whole and trained with
+    the same set-up (``trained_record``), is not trained again; its record is read
+    back. The records are in the jobs' order either way."""
+    done = trained_already(jobs, verbose=True, **kwargs) if resume else {}
+    todo = [job for job in jobs if job not in done]
+    trained = iter(_run_jobs(todo, ray_address, workers, on_idle, kwargs))
+    return [done[job] if job in done else next(trained) for job in jobs]
+
+
+def trained_already(
+    jobs: Sequence[tuple[str, int]], verbose: bool = False, **kwargs: Any
+) -> dict[tuple[str, int], dict[str, Any]]:
+    """The jobs of ``run_all(jobs, resume=True, **kwargs)`` that it would not train
+    again, with their records; ``verbose`` says which, and why the others' folders
+    do not serve."""
+    done: dict[tuple[str, int], dict[str, Any]] = {}
+    for a, s in jobs:
+        record, why = trained_record(a, s, **kwargs)
+        if record is not None:
+            done[(a, s)] = record
+        elif verbose and why != "no whole agent there":
+            print(f"{a}-seed{s}: {why}: training it again", flush=True)
+    if verbose and done:
+        names = ", ".join(f"{a}-seed{s}" for a, s in done)
+        print(f"resuming: {len(done)} of {len(jobs)} runs trained already ({names})", flush=True)
+    return done
+
+
+def _run_jobs(
+    jobs: Sequence[tuple[str, int]],
+    ray_address: str | None,
+    workers: int,
+    on_idle: Callable[[], None] | None,
+    kwargs: dict[str, Any],
+) -> list[dict[str, Any]]:
     idle = _Once(on_idle)
+    if not jobs:
+        idle()
+        return []
+    print(f"{len(jobs)} runs: {', '.join(f'{a}-seed{s}' for a, s in jobs)}", flush=True)
     # The workers inherit the pinned kernels (f8stall.compare.kernels).
     pin_cpu_kernels()
     if ray_address is not None:
