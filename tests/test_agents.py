@@ -748,3 +748,17 @@ def test_a_resumed_run_keeps_a_whole_agent_of_the_same_set_up_and_trains_the_res
     with pytest.raises(KeyboardInterrupt):
         training.train_one("ppo", 0, progress_bar=False, **setup)
     assert training.trained_record("ppo", 0, **setup) == (None, "no whole agent there")
+
+
+def test_the_committed_agents_are_the_yamls_set_up_as_they_are():
+    """``results/agents/`` is the full run of ``scripts/hyperparams/`` as committed: a
+    YAML changed without training its agents again fails here (the check that
+    ``compare.py --resume`` makes)."""
+    jobs = [(a, s) for a in ALGOS for s in (0, 1, 2)]
+    kept = training.trained_already(
+        jobs,
+        out_dir=str(ROOT / "results" / "agents"),
+        hyperparams_dir=str(HYPERPARAMS),
+        keep="best",
+    )
+    assert sorted(kept) == sorted(jobs)
