@@ -696,6 +696,7 @@ def test_a_resumed_run_keeps_a_whole_agent_of_the_same_set_up_and_trains_the_res
     out = tmp_path / "agents"
     setup = dict(out_dir=str(out), hyperparams_dir=str(HYPERPARAMS), quick=True, evaluations=2)
     [first] = training.run_all([("ppo", 0)], workers=1, progress_bar=False, **setup)
+    assert "ppo-seed0: training\n" in capsys.readouterr().out
     folder = out / "ppo-seed0"
     manifest = folder / "agent.json"
     stamp = (manifest.read_bytes(), manifest.stat().st_mtime_ns)
@@ -708,7 +709,9 @@ def test_a_resumed_run_keeps_a_whole_agent_of_the_same_set_up_and_trains_the_res
     assert again == json.loads(manifest.read_text())
     assert {k: again[k] for k in first} == first
     assert (manifest.read_bytes(), manifest.stat().st_mtime_ns) == stamp
-    assert "resuming: 1 of 1 runs trained already (ppo-seed0)" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert "resuming: 1 of 1 runs trained already (ppo-seed0)" in said
+    assert "ppo-seed0: training" not in said
 
     # Any other set-up is not this agent, and the message names what differs.
     for change, named in [

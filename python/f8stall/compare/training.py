@@ -455,17 +455,24 @@ def _run_jobs(
 
         start_ray(ray_address, workers)
         try:
-            remote = ray.remote(num_cpus=1)(train_one)
+            remote = ray.remote(num_cpus=1)(_train_named)
             records = ray.get([remote.remote(a, s, **kwargs) for a, s in jobs])
         finally:
             ray.shutdown()
         idle()
         return records
     if workers == 1:
-        records = [train_one(a, s, **kwargs) for a, s in jobs]
+        records = [_train_named(a, s, **kwargs) for a, s in jobs]
         idle()
         return records
-    return _run_on_pool(train_one, jobs, workers, idle, kwargs)
+    return _run_on_pool(_train_named, jobs, workers, idle, kwargs)
+
+
+def _train_named(algo: str, seed: int, **kwargs: Any) -> dict[str, Any]:
+    """``train_one``, its start announced: the progress bars of runs side by side do
+    not say whose they are."""
+    print(f"{algo}-seed{seed}: training", flush=True)
+    return train_one(algo, seed, **kwargs)
 
 
 def _run_on_pool(
