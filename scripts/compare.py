@@ -251,4 +251,11 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:
+        print(
+            "\ninterrupted: run the same command with --resume to keep the agents saved whole",
+            file=sys.stderr,
+        )
+        sys.exit(130)

@@ -126,4 +126,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    try:
+        main(sys.argv[1:])
+    except KeyboardInterrupt:
+        print(
+            "\ninterrupted: run the same command with --resume to keep the agents saved whole",
+            file=sys.stderr,
+        )
+        sys.exit(130)

@@ -765,3 +765,26 @@ def test_the_committed_agents_are_the_yamls_set_up_as_they_are():
         keep="best",
     )
     assert sorted(kept) == sorted(jobs)
+
+
+def test_runs_side_by_side_report_to_one_bar_each_drawn_by_the_parent(tmp_path, capsys):
+    """With two workers and progress bars, each run's bar is drawn by the pool's
+    parent under the run's name (the workers' own bars would overwrite each other),
+    and ends at the run's budget; the records are the runs' own."""
+    jobs = [("ppo", 0), ("sac", 0)]
+    records = training.run_all(
+        jobs,
+        workers=2,
+        out_dir=str(tmp_path),
+        hyperparams_dir=str(HYPERPARAMS),
+        quick=True,
+        evaluations=1,
+        progress_bar=True,
+    )
+    assert [(r["algo"], r["seed"]) for r in records] == jobs
+    drawn = capsys.readouterr().out
+    for (algo, seed), record in zip(jobs, records, strict=True):
+        budget = zoo.QUICK[algo]["n_timesteps"]
+        assert record["env_steps"] >= budget
+        line = next(ln for ln in drawn.splitlines() if ln.startswith(f"{algo}-seed{seed} "))
+        assert f"{budget}/{budget}" in line, drawn

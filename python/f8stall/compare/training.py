@@ -123,9 +123,12 @@ def train_one(
     evaluations: int = 20,
     max_steps: int | None = None,
     keep: str = "final",
+    report: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Train ``algo`` with ``seed`` (hyperparameters from ``hyperparams_dir``, then
     ``overrides``, then the quick budget); returns (and writes) the run's record.
+    ``report(env_steps, budget)``, if given, is told how far the training is, about
+    twice a second and at its end.
 
     ``max_minutes`` stops the training at that wall time, ``max_steps`` at that many
     env steps; either way the schedules still run over the YAML's ``n_timesteps``, so
@@ -225,6 +228,7 @@ def train_one(
             super().__init__()
             self.started = time.perf_counter()
             self.eval_s, self.next_eval, self.capped = 0.0, every, False
+            self.reported = -math.inf
             self.rows: list[dict[str, float]] = []
             self.best: tuple[tuple[float, ...], dict[str, float], Any] | None = None
 
@@ -244,6 +248,9 @@ def train_one(
                 self.eval_s += time.perf_counter() - t0
 
         def _on_step(self) -> bool:
+            if report is not None and time.perf_counter() - self.reported > 0.5:
+                self.reported = time.perf_counter()
+                report(self.num_timesteps, budget)
             if self.num_timesteps >= self.next_eval:
                 self.next_eval += every
                 self.log()
@@ -258,6 +265,8 @@ def train_one(
     if not progress.rows or progress.rows[-1]["env_steps"] < model.num_timesteps:
         progress.log()
     wall_s = progress.train_wall_s()
+    if report is not None:
+        report(int(model.num_timesteps), budget)
     kept = progress.rows[-1]
     if progress.best is not None:
         _, kept, saved = progress.best
@@ -465,14 +474,79 @@ def _run_jobs(
         records = [_train_named(a, s, **kwargs) for a, s in jobs]
         idle()
         return records
-    return _run_on_pool(_train_named, jobs, workers, idle, kwargs)
+    if not kwargs.get("progress_bar", True):
+        return _run_on_pool(_train_named, jobs, workers, idle, kwargs)
+    # Runs side by side each drawing their own bar would overwrite each other's lines:
+    # the workers report to this process, which draws one bar a run.
+    with _Bars() as bars:
+        return _run_on_pool(
+            _train_named, jobs, workers, idle, {**kwargs, "progress_bar": False}, bars.queue
+        )
+
+
+# In a pool's worker: where its runs report their progress (``_Bars``), if anywhere.
+_PROGRESS: Any = None
+
+
+def _report_to(queue: Any) -> None:
+    global _PROGRESS
+    _PROGRESS = queue
 
 
 def _train_named(algo: str, seed: int, **kwargs: Any) -> dict[str, Any]:
-    """``train_one``, its start announced: the progress bars of runs side by side do
-    not say whose they are."""
-    print(f"{algo}-seed{seed}: training", flush=True)
-    return train_one(algo, seed, **kwargs)
+    """``train_one``, its start announced, or its progress reported to the pool's
+    parent when that draws the bars."""
+    name = f"{algo}-seed{seed}"
+    queue = _PROGRESS
+    if queue is None:
+        print(f"{name}: training", flush=True)
+        return train_one(algo, seed, **kwargs)
+    # (No line of its own: it would cut through the bars, which name the run.)
+    return train_one(algo, seed, report=lambda n, total: queue.put((name, n, total)), **kwargs)
+
+
+class _Bars:
+    """One progress bar per run of a pool, drawn by this process from what the
+    workers put on ``queue``: ``(name, env_steps, budget)``."""
+
+    def __init__(self) -> None:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.queue = get_context("spawn").Queue()
+        self.progress = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+        )
+        self.tasks: dict[str, Any] = {}
+        self.drawer = threading.Thread(target=self._draw, daemon=True)
+
+    def _draw(self) -> None:
+        while (item := self.queue.get()) is not None:
+            name, n, total = item
+            if name not in self.tasks:
+                self.tasks[name] = self.progress.add_task(name, total=total)
+            self.progress.update(self.tasks[name], completed=min(n, total))
+
+    def __enter__(self) -> _Bars:
+        self.progress.start()
+        self.drawer.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.queue.put(None)
+        self.drawer.join()
+        self.progress.stop()
+        self.queue.close()
 
 
 def _run_on_pool(
@@ -481,12 +555,19 @@ def _run_on_pool(
     workers: int,
     idle: Callable[[], None],
     kwargs: dict[str, Any],
+    progress: Any = None,
 ) -> list[Any]:
     """``fn(*job, **kwargs)`` for each job on a pool of ``workers`` spawned processes,
     in order; ``idle()`` once a worker has no job left to take, and again at the end
-    (``run_all`` passes a callback that acts only the first time)."""
+    (``run_all`` passes a callback that acts only the first time). ``progress``: the
+    queue the workers' runs report to (``_Bars``)."""
     # spawn: torch and a forked parent do not mix.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=get_context("spawn"),
+        initializer=_report_to,
+        initargs=(progress,),
+    ) as pool:
         futures = [pool.submit(fn, *job, **kwargs) for job in jobs]
         unfinished = len(futures)
         lock = threading.Lock()
