@@ -15,6 +15,7 @@ three criteria, never on the training reward). It leaves, under ``<out>/<algo>-s
 from __future__ import annotations
 
 import csv
+import inspect
 import json
 import math
 import os
@@ -296,6 +297,11 @@ def train_one(
     return record
 
 
+# What a run is trained with: train_one's arguments and their defaults (read once, from
+# train_one itself, so that the resume check cannot disagree with it).
+_TRAIN_ONE = inspect.signature(train_one)
+
+
 def _plain(v: Any) -> bool:
     return isinstance(v, (int, float, str, bool, dict, list)) or v is None
 
@@ -320,26 +326,16 @@ def _recorded(hp: dict[str, Any]) -> dict[str, Any]:
     return {k: v if _plain(v) else str(v) for k, v in hp.items()}
 
 
-def trained_record(
-    algo: str,
-    seed: int,
-    out_dir: str,
-    hyperparams_dir: str,
-    quick: bool = False,
-    max_minutes: float | None = None,
-    env_id: str = "F8Stall-v0",
-    overrides: dict[str, Any] | None = None,
-    evaluations: int = 20,
-    max_steps: int | None = None,
-    keep: str = "final",
-    **_: Any,
-) -> tuple[dict[str, Any] | None, str]:
-    """The record of the agent that ``train_one`` with these arguments would leave, if
-    a whole one is under ``out_dir`` already (its ``agent.json``, written last, and its
-    model), trained with the same set-up: the same hyperparameters (the YAML as it is
-    now), env, seed, budget caps, evaluations and ``keep``. Else ``None`` and why not.
-    (The code that trained it is not compared: resume only runs of this checkout.)"""
-    folder = agent_dir(out_dir, algo, seed)
+def trained_record(algo: str, seed: int, **kwargs: Any) -> tuple[dict[str, Any] | None, str]:
+    """The record of the agent that ``train_one(algo, seed, **kwargs)`` would leave, if
+    a whole one is under its ``out_dir`` already (its ``agent.json``, written last, and
+    its model), trained with the same set-up: the same hyperparameters (the YAML as it
+    is now), env, seed, budget caps, evaluations and ``keep``. Else ``None`` and why
+    not. (The code that trained it is not compared: resume only runs of this checkout.)"""
+    run = _TRAIN_ONE.bind(algo, seed, **kwargs)
+    run.apply_defaults()
+    a = run.arguments
+    folder = agent_dir(a["out_dir"], algo, seed)
     try:
         record = json.loads((folder / "agent.json").read_text())
     except FileNotFoundError:
@@ -348,25 +344,13 @@ def trained_record(
         return None, f"its agent.json is unreadable ({e})"
     if not isinstance(record, dict):
         return None, "its agent.json is not a record"
-    hp = _hyperparams(algo, hyperparams_dir, env_id, overrides, quick)
+    hp = _hyperparams(algo, a["hyperparams_dir"], a["env_id"], a["overrides"], a["quick"])
+    same = ("algo", "seed", "env_id", "quick", "evaluations", "max_minutes", "max_steps", "keep")
     # Compared as JSON keeps them (tuples as lists, keys as text).
-    wanted = json.loads(
-        json.dumps(
-            {
-                "algo": algo,
-                "seed": seed,
-                "env_id": env_id,
-                "quick": quick,
-                "hyperparams": _recorded(hp),
-                "evaluations": evaluations,
-                "max_minutes": max_minutes,
-                "max_steps": max_steps,
-                "keep": keep,
-            }
-        )
-    )
+    wanted = json.loads(json.dumps({**{k: a[k] for k in same}, "hyperparams": _recorded(hp)}))
     # Records from before "evaluations" was kept were made with the default.
-    have = {k: record.get(k, 20 if k == "evaluations" else None) for k in wanted}
+    old = {"evaluations": _TRAIN_ONE.parameters["evaluations"].default}
+    have = {k: record.get(k, old.get(k)) for k in wanted}
     differ = [k for k in wanted if have[k] != wanted[k]]
     if "hyperparams" in differ and isinstance(have["hyperparams"], dict):
         keys = sorted(set(have["hyperparams"]) | set(wanted["hyperparams"]))
