@@ -156,7 +156,9 @@ macro_rules! forward_lanes {
             &self,
             x: &[[[f64; 4]; crate::lanes::$width::WIDTH]; G],
         ) -> [[f64; crate::lanes::$width::WIDTH]; G] {
-            use crate::lanes::$width::{add, div, load, mul, splat, store, sub, tanh, V, WIDTH};
+            use crate::lanes::$width::{
+                add, div, load, mul, splat, store, sub, tanh_mostly_common as tanh, V, WIDTH,
+            };
             #[inline]
             #[target_feature(enable = $features)]
             fn dot<const G: usize>(w: &[f64], v: &[[V; G]]) -> [V; G] {

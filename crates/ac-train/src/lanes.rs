@@ -36,6 +36,8 @@ const REDUCE_FROM: f64 = f64::from_bits(0x3fd6_2e43_0000_0000); // high word > 0
 const NEAR_BELOW: f64 = f64::from_bits(0x3ff0_a2b2_0000_0000);
 const TINY_BELOW: f64 = f64::from_bits(0x3c80_0000_0000_0000); // 2^-55
 const SATURATED_FROM: f64 = 22.0;
+/// Below this `|x|`, `k = trunc(2 invln2 |x| + 0.5)` is at most 19 (19.26 at the bound).
+const COMMON_BELOW: f64 = 6.5;
 
 /// Whether the AVX2 lanes serve here: the CPU has AVX2 and FMA (where glibc takes its
 /// FMA build of `expm1`), and the lanes' `tanh` gives the platform's `f64::tanh` bits
@@ -48,6 +50,7 @@ pub(crate) fn available() -> bool {
             && std::arch::is_x86_feature_detected!("avx2")
             // SAFETY: the features were just checked.
             && probes_agree(|x| unsafe { ymm::tanh_x4(x) })
+            && probes_agree(|x| unsafe { ymm::tanh_mostly_common_x4(x) })
     })
 }
 
@@ -63,6 +66,8 @@ pub(crate) fn available_x8() -> bool {
             // SAFETY: the features were just checked.
             && probes_agree(|x| unsafe { zmm::tanh_x8(x) })
             && probes_agree(|x| unsafe { ymm_vl::tanh_x4(x) })
+            && probes_agree(|x| unsafe { zmm::tanh_mostly_common_x8(x) })
+            && probes_agree(|x| unsafe { ymm_vl::tanh_mostly_common_x4(x) })
     })
 }
 
@@ -101,9 +106,12 @@ macro_rules! tanh_in_lanes {
         /// `s` -1 in the lanes where `flip` is -0.0, else 1): `a` in `(-2, -2^-54]` or
         /// `[2, 44)`, so `k` is 0, -1, -2, -3 or 3 to 63 (fdlibm's branches for `k` = 1
         /// and 2 never occur).
+        ///
+        /// `BELOW_20`: the caller knows that `k < 20` (`|x| <` [`COMMON_BELOW`]), so
+        /// fdlibm's branch for `20 <= k <= 56` and for `k > 56` is not computed.
         #[inline]
         #[target_feature(enable = $features)]
-        fn expm1_of_twice(abs: V, flip: V) -> V {
+        fn expm1_of_twice<const BELOW_20: bool>(abs: V, flip: V) -> V {
             let twice = mul(splat(2.0), abs);
             let a = xor(twice, flip);
             // The reduction a = k ln 2 + r: k = 0 below 0.5 ln 2, +-1 below 1.5 ln 2,
@@ -150,13 +158,17 @@ macro_rules! tanh_in_lanes {
             let y_far = sub(mul(sub(one, e_minus_r), scale), one);
             // 2 <= k < 20: ((1 - 2^-k) - (e - x)) 2^k.
             let y_mid = mul(sub(sub(one, inv_scale), e_minus_r), scale);
-            // 20 <= k <= 56: ((x - (e + 2^-k)) + 1) 2^k.
-            let y_high = mul(add(sub(r, add(e, inv_scale)), one), scale);
-            let far = either(le(k, splat(-2.0)), gt(k, splat(56.0)));
-            let mid = lt(k, splat(20.0));
             let (k_zero, k_minus_one) = (eq(k, splat(0.0)), eq(k, splat(-1.0)));
             let y_small = select(k_zero, y_zero, y_minus_one);
-            let y = select(far, y_far, select(mid, y_mid, y_high));
+            let y = if BELOW_20 {
+                select(le(k, splat(-2.0)), y_far, y_mid)
+            } else {
+                // 20 <= k <= 56: ((x - (e + 2^-k)) + 1) 2^k.
+                let y_high = mul(add(sub(r, add(e, inv_scale)), one), scale);
+                let far = either(le(k, splat(-2.0)), gt(k, splat(56.0)));
+                let mid = lt(k, splat(20.0));
+                select(far, y_far, select(mid, y_mid, y_high))
+            };
             select(either(k_zero, k_minus_one), y_small, y)
         }
 
@@ -164,6 +176,32 @@ macro_rules! tanh_in_lanes {
         #[inline]
         #[target_feature(enable = $features)]
         pub(crate) fn tanh(x: V) -> V {
+            tanh_of::<false>(x)
+        }
+
+        /// [`tanh`], with fewer operations where every lane is of the common range
+        /// (`2^-55 <= |x| <` [`COMMON_BELOW`]), which a hidden unit's input nearly
+        /// always is: there none of fdlibm's early returns and neither of `expm1`'s
+        /// branches from `k = 20` on are taken, so they are not computed. The same
+        /// bits in every lane, since every value computed is [`tanh`]'s.
+        #[inline]
+        #[target_feature(enable = $features)]
+        pub(crate) fn tanh_mostly_common(x: V) -> V {
+            let abs = abs(x);
+            if all(and_mask(
+                ge(abs, splat(TINY_BELOW)),
+                lt(abs, splat(COMMON_BELOW)),
+            )) {
+                tanh_of::<true>(x)
+            } else {
+                tanh_of::<false>(x)
+            }
+        }
+
+        /// `COMMON`: every lane is of the common range (see [`tanh_mostly_common`]).
+        #[inline]
+        #[target_feature(enable = $features)]
+        fn tanh_of<const COMMON: bool>(x: V) -> V {
             let sign = splat(-0.0);
             let abs = abs(x);
             let x_sign = and(sign, x);
@@ -171,9 +209,12 @@ macro_rules! tanh_in_lanes {
             let two = splat(2.0);
             // |x| >= 1: 1 - 2 / (expm1(2|x|) + 2); below: -t / (t + 2), t = expm1(-2|x|).
             let large = ge(abs, one);
-            let t = expm1_of_twice(abs, select(large, splat(0.0), sign));
+            let t = expm1_of_twice::<COMMON>(abs, select(large, splat(0.0), sign));
             let q = div(select(large, two, xor(t, sign)), add(t, two));
             let z = xor(select(large, sub(one, q), q), x_sign);
+            if COMMON {
+                return z;
+            }
             // Where fdlibm returns early, known from x alone: +-1 from 22 on (fdlibm's
             // 1 - tiny, signed), below 2^-55 x (1 + x), zero x itself, infinities +-1,
             // NaN NaN (fdlibm's 1/x +- 1 there, without its division).
@@ -235,6 +276,8 @@ pub(crate) mod ymm {
         not_lt(a: V, b: V) -> M = _mm256_cmp_pd::<_CMP_NLT_UQ>(a, b);
         unordered(a: V, b: V) -> M = _mm256_cmp_pd::<_CMP_UNORD_Q>(a, b);
         either(a: M, b: M) -> M = _mm256_or_pd(a, b);
+        and_mask(a: M, b: M) -> M = _mm256_and_pd(a, b);
+        all(mask: M) -> bool = _mm256_movemask_pd(mask) == 0xf;
         select(mask: M, then: V, otherwise: V) -> V = _mm256_blendv_pd(otherwise, then, mask);
         keep(mask: M, v: V) -> V = _mm256_and_pd(mask, v);
         round_to_zero(a: V) -> V =
@@ -265,6 +308,7 @@ pub(crate) mod ymm {
             _mm256_permute4x64_pd::<0xff>(v),
         ];
         tanh_x4(x: [f64; WIDTH]) -> [f64; WIDTH] = store(tanh(load(&x)));
+        tanh_mostly_common_x4(x: [f64; WIDTH]) -> [f64; WIDTH] = store(tanh_mostly_common(load(&x)));
     }
 
     tanh_in_lanes!("avx2,fma");
@@ -291,11 +335,14 @@ pub(crate) mod ymm_vl {
         not_lt(a: V, b: V) -> M = _mm256_cmp_pd_mask::<_CMP_NLT_UQ>(a, b);
         unordered(a: V, b: V) -> M = _mm256_cmp_pd_mask::<_CMP_UNORD_Q>(a, b);
         either(a: M, b: M) -> M = a | b;
+        and_mask(a: M, b: M) -> M = a & b;
+        all(mask: M) -> bool = mask & 0xf == 0xf;
         select(mask: M, then: V, otherwise: V) -> V = _mm256_mask_blend_pd(mask, otherwise, then);
         keep(mask: M, v: V) -> V = _mm256_maskz_mov_pd(mask, v);
         round_to_zero(a: V) -> V =
             _mm256_roundscale_pd::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(a);
         tanh_x4(x: [f64; WIDTH]) -> [f64; WIDTH] = store(tanh(load(&x)));
+        tanh_mostly_common_x4(x: [f64; WIDTH]) -> [f64; WIDTH] = store(tanh_mostly_common(load(&x)));
     }
 
     tanh_in_lanes!("avx512f,avx512dq,avx512vl");
@@ -330,6 +377,8 @@ pub(crate) mod zmm {
         not_lt(a: V, b: V) -> M = _mm512_cmp_pd_mask::<_CMP_NLT_UQ>(a, b);
         unordered(a: V, b: V) -> M = _mm512_cmp_pd_mask::<_CMP_UNORD_Q>(a, b);
         either(a: M, b: M) -> M = a | b;
+        and_mask(a: M, b: M) -> M = a & b;
+        all(mask: M) -> bool = mask == 0xff;
         select(mask: M, then: V, otherwise: V) -> V = _mm512_mask_blend_pd(mask, otherwise, then);
         keep(mask: M, v: V) -> V = _mm512_maskz_mov_pd(mask, v);
         round_to_zero(a: V) -> V =
@@ -353,6 +402,7 @@ pub(crate) mod zmm {
             out
         };
         tanh_x8(x: [f64; WIDTH]) -> [f64; WIDTH] = store(tanh(load(&x)));
+        tanh_mostly_common_x8(x: [f64; WIDTH]) -> [f64; WIDTH] = store(tanh_mostly_common(load(&x)));
     }
 
     tanh_in_lanes!("avx512f,avx512dq");
@@ -402,6 +452,7 @@ mod tests {
             0.125,
             0.5,
             1.0,
+            COMMON_BELOW,
             22.0,
             30.0,
             1e300,
@@ -432,9 +483,20 @@ mod tests {
                 }
             });
         }
+        // The common range of `tanh_mostly_common`'s shorter path, where every lane of
+        // a register is of it far more often than among the draws above.
+        for i in 0..2_000_000 {
+            let x = if i % 2 == 0 {
+                rng.random_range(-COMMON_BELOW..COMMON_BELOW)
+            } else {
+                2f64.powf(rng.random_range(-55.0..COMMON_BELOW.log2()))
+            };
+            xs.push(if rng.random_bool(0.5) { -x } else { x });
+        }
         xs.truncate(xs.len() / 8 * 8);
         // SAFETY: `available` has checked the CPU's features.
         check(&xs, |x| unsafe { ymm::tanh_x4(x) });
+        check(&xs, |x| unsafe { ymm::tanh_mostly_common_x4(x) });
         if is_x86_feature_detected!("avx512f")
             && is_x86_feature_detected!("avx512dq")
             && is_x86_feature_detected!("avx512vl")
@@ -446,6 +508,11 @@ mod tests {
             check(&xs, |x| unsafe { zmm::tanh_x8(x) });
             check(&xs[4..xs.len() - 4], |x| unsafe { zmm::tanh_x8(x) });
             check(&xs, |x| unsafe { ymm_vl::tanh_x4(x) });
+            check(&xs, |x| unsafe { zmm::tanh_mostly_common_x8(x) });
+            check(&xs[4..xs.len() - 4], |x| unsafe {
+                zmm::tanh_mostly_common_x8(x)
+            });
+            check(&xs, |x| unsafe { ymm_vl::tanh_mostly_common_x4(x) });
         }
     }
 }

@@ -78,16 +78,17 @@ fn aligned_contiguous<T: numpy::Element>(a: &Bound<'_, PyArrayDyn<T>>) -> bool {
     a.is_c_contiguous() && (flags & numpy::npyffi::flags::NPY_ARRAY_ALIGNED) != 0
 }
 
-/// The values of an aligned, C-contiguous array, widened to f64, checked for shape.
+/// The values of an aligned, C-contiguous array, widened to f64, checked for shape
+/// (`expected` says which, made only for the error).
 fn read<T: numpy::Element + Copy + Into<f64>>(
     a: &Bound<'_, PyArrayDyn<T>>,
     ok_shape: impl Fn(&[usize]) -> bool,
-    expected: &str,
+    expected: &dyn Fn() -> String,
     out: &mut [f64],
 ) -> PyResult<()> {
     let shape = a.shape();
     if !ok_shape(shape) {
-        return Err(wrong_shape(shape, expected));
+        return Err(wrong_shape(shape, &expected()));
     }
     let view = a.readonly();
     let values = view.as_slice()?;
@@ -102,7 +103,7 @@ fn read<T: numpy::Element + Copy + Into<f64>>(
 fn read_any(
     action: &Bound<'_, PyAny>,
     ok_shape: impl Fn(&[usize]) -> bool,
-    expected: &str,
+    expected: &dyn Fn() -> String,
     out: &mut [f64],
 ) -> PyResult<()> {
     if let Ok(a) = action.cast::<PyArrayDyn<f32>>() {
@@ -134,7 +135,7 @@ pub fn scalar(action: &Bound<'_, PyAny>) -> PyResult<f64> {
     read_any(
         action,
         |s| s == [1] || s.is_empty(),
-        "(1,), the elevator command as a fraction of its limit",
+        &|| "(1,), the elevator command as a fraction of its limit".into(),
         &mut value,
     )?;
     Ok(value[0])
@@ -146,7 +147,7 @@ pub fn batch(action: &Bound<'_, PyAny>, out: &mut [f64]) -> PyResult<()> {
     read_any(
         action,
         |s| s == [n, 1] || s == [n] || (n == 1 && s.is_empty()),
-        &format!("({n}, 1), one elevator command (fraction of its limit) per sub-env"),
+        &|| format!("({n}, 1), one elevator command (fraction of its limit) per sub-env"),
         out,
     )
 }

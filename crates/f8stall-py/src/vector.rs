@@ -277,7 +277,7 @@ impl VectorCore {
         action::batch(actions, &mut self.actions)?;
         let (n, d) = (self.env.num_envs(), self.env.rules().obs_dim);
         // numpy's own arrays, uninitialised (`np.empty`): the core writes every
-        // element, zeroing each chunk's share on the core that steps it.
+        // element, each chunk's share on the core that steps it.
         // SAFETY: nothing reads these arrays before the core has written them: they
         // leave this function only after a step that returned Ok.
         let (obs, rewards, terminated, truncated, elevator_deg, altitude_m, stepped) = unsafe {

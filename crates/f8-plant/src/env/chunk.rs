@@ -66,21 +66,19 @@ pub(crate) struct Chunk {
     pub(crate) air: Option<Box<AirLanes>>,
 }
 
-/// One chunk's share of a step's outputs.
-pub(crate) struct Out<'a> {
-    pub(crate) obs: &'a mut [f32],
-    pub(crate) reward: &'a mut [f64],
-    pub(crate) terminated: &'a mut [bool],
-    pub(crate) truncated: &'a mut [bool],
-    pub(crate) elevator_deg: &'a mut [f64],
-    pub(crate) altitude_m: &'a mut [f64],
-    pub(crate) stepped: &'a mut [bool],
+/// What the end of a chunk's step reads of its outputs, once written.
+struct Out<'a> {
+    obs: &'a mut [f32],
+    terminated: &'a [bool],
+    truncated: &'a [bool],
+    stepped: &'a [bool],
 }
 
 /// The step's outputs before they are written: memory the caller may have left
-/// uninitialised (numpy's `empty`), split into chunks on the stepping thread and
-/// zeroed by each chunk's job, so that the zeroing runs on every core and in the
-/// cache lines the chunk then writes.
+/// uninitialised (numpy's `empty`), split into chunks on the stepping thread. Each
+/// chunk's job writes every element on its own core: the rewards first
+/// ([`Chunk::start_step`]), the rest at the end ([`Chunk::finish_step`]); only then
+/// are they read, as [`Out`].
 pub(crate) struct RawOut<'a> {
     pub(crate) obs: &'a mut [MaybeUninit<f32>],
     pub(crate) reward: &'a mut [MaybeUninit<f64>],
@@ -91,16 +89,40 @@ pub(crate) struct RawOut<'a> {
     pub(crate) stepped: &'a mut [MaybeUninit<bool>],
 }
 
-/// `slots`, each set to `value`, as initialised values.
-fn fill<T: Copy>(slots: &mut [MaybeUninit<T>], value: T) -> &mut [T] {
-    for s in slots.iter_mut() {
-        s.write(value);
-    }
-    // SAFETY: every element was just written, and `MaybeUninit<T>` has `T`'s layout.
+/// What [`Chunk::finish_step`] writes, beside the rewards it reads.
+pub(crate) struct Finish<'a, 'r> {
+    obs: &'a mut [MaybeUninit<f32>],
+    reward: &'r [f64],
+    terminated: &'a mut [MaybeUninit<bool>],
+    truncated: &'a mut [MaybeUninit<bool>],
+    elevator_deg: &'a mut [MaybeUninit<f64>],
+    altitude_m: &'a mut [MaybeUninit<f64>],
+    stepped: &'a mut [MaybeUninit<bool>],
+}
+
+/// `slots` as the values written into them.
+///
+/// # Safety
+/// Every element of `slots` has been written.
+unsafe fn written<T>(slots: &mut [MaybeUninit<T>]) -> &mut [T] {
+    // SAFETY: the caller wrote every element, and `MaybeUninit<T>` has `T`'s layout.
     unsafe { &mut *(slots as *mut [MaybeUninit<T>] as *mut [T]) }
 }
 
 impl<'a> RawOut<'a> {
+    /// No outputs (what is left once every chunk has taken its share).
+    pub(crate) fn empty() -> RawOut<'a> {
+        RawOut {
+            obs: &mut [],
+            reward: &mut [],
+            terminated: &mut [],
+            truncated: &mut [],
+            elevator_deg: &mut [],
+            altitude_m: &mut [],
+            stepped: &mut [],
+        }
+    }
+
     /// The first `m` sub-envs' outputs, and the rest.
     pub(crate) fn split_at(self, m: usize, obs_dim: usize) -> (RawOut<'a>, RawOut<'a>) {
         let (obs, obs_rest) = self.obs.split_at_mut(m * obs_dim);
@@ -129,19 +151,6 @@ impl<'a> RawOut<'a> {
             stepped: stepped_rest,
         };
         (head, tail)
-    }
-
-    /// Every output zero (false), ready to be written.
-    pub(crate) fn zeroed(self) -> Out<'a> {
-        Out {
-            obs: fill(self.obs, 0.0),
-            reward: fill(self.reward, 0.0),
-            terminated: fill(self.terminated, false),
-            truncated: fill(self.truncated, false),
-            elevator_deg: fill(self.elevator_deg, 0.0),
-            altitude_m: fill(self.altitude_m, 0.0),
-            stepped: fill(self.stepped, false),
-        }
     }
 }
 
@@ -340,13 +349,14 @@ impl Chunk {
     }
 
     dispatched! {
-        /// Who flies this step (1 in `live` and `flying`); returns how many do not.
-        pub fn start_step(&mut self, reward: &mut [f64]) -> usize
+        /// Who flies this step (1 in `live` and `flying`), every reward written (0);
+        /// returns how many do not fly.
+        pub fn start_step(&mut self, reward: &mut [MaybeUninit<f64>]) -> usize
             = start_step_kernel, start_step_avx2, start_step_avx512;
     }
 
     #[inline(always)]
-    fn start_step_kernel(&mut self, reward: &mut [f64]) -> usize {
+    fn start_step_kernel(&mut self, reward: &mut [MaybeUninit<f64>]) -> usize {
         let m = self.len();
         let (ended, live, flying) = (&self.ended[..m], &mut self.live[..m], &mut self.flying[..m]);
         let (departed, reward) = (&mut self.departed[..m], &mut reward[..m]);
@@ -356,15 +366,15 @@ impl Chunk {
             live[j] = l;
             flying[j] = l;
             departed[j] = 0.0;
-            reward[j] = 0.0;
+            reward[j].write(0.0);
             idle += ended[j] as usize;
         }
         idle
     }
 
     dispatched! {
-        /// The step's outputs of every sub-env.
-        pub fn finish_step(&mut self, rules: &Rules, all: bool, max_decisions: f64, out: &mut Out<'_>)
+        /// The step's outputs of every sub-env, each element written.
+        pub fn finish_step(&mut self, rules: &Rules, all: bool, max_decisions: f64, out: &mut Finish<'_, '_>)
             = finish_step_kernel, finish_step_avx2, finish_step_avx512;
     }
 
@@ -374,7 +384,7 @@ impl Chunk {
         rules: &Rules,
         all: bool,
         max_decisions: f64,
-        out: &mut Out<'_>,
+        out: &mut Finish<'_, '_>,
     ) {
         let sensed = self.air.as_ref().is_some_and(|a| a.sensed());
         match (rules.obs_dim, all, sensed) {
@@ -398,7 +408,7 @@ impl Chunk {
         &mut self,
         rules: &Rules,
         max_decisions: f64,
-        out: &mut Out<'_>,
+        out: &mut Finish<'_, '_>,
     ) {
         let m = self.len();
         let b = &self.batch;
@@ -424,32 +434,35 @@ impl Chunk {
         );
         let obs = &mut out.obs[..m * D];
         let horizon = rules.horizon_intervals as f64;
+        // The columns, the flags and the observations' rows in passes of their own: in
+        // one loop the byte and row stores kept the compiler from vectorising any of it.
         for j in 0..m {
             let stepped = ALL || live[j] != 0.0;
             decisions[j] += if ALL { 1.0 } else { live[j] };
-            let s = [alpha[j], theta[j], q[j], elev[j]];
             returns[j] = if stepped {
                 returns[j] + reward[j]
             } else {
                 returns[j]
             };
+            let applied_deg = rules.applied(commands[j], elev[j]).to_degrees();
+            elevator_deg[j].write(if stepped { applied_deg } else { 0.0 });
+            altitude_m[j].write(if stepped { altitude[j] } else { 0.0 });
+        }
+        let decisions = &self.decisions[..m];
+        for j in 0..m {
+            let stepped = ALL || live[j] != 0.0;
             let dep = departed[j] != 0.0;
             let at_end = (steps[j] >= horizon) | (decisions[j] >= max_decisions);
-            let trunc = stepped & !dep & at_end;
-            terminated[j] = dep;
-            truncated[j] = trunc;
-            stepped_out[j] = stepped;
-            if !SENSED {
-                rules.observe(&s, &mut obs[j * D..(j + 1) * D]);
-            }
-            let applied_deg = rules.applied(commands[j], s[3]).to_degrees();
-            elevator_deg[j] = if stepped { applied_deg } else { 0.0 };
-            altitude_m[j] = if stepped { altitude[j] } else { 0.0 };
+            terminated[j].write(dep);
+            truncated[j].write(stepped & !dep & at_end);
+            stepped_out[j].write(stepped);
         }
         if let Some(air) = self.air.as_ref().filter(|_| SENSED) {
             let [ma, mt, mq] = air.measured();
             let measured = [&ma[..m], &mt[..m], &mq[..m]];
             observe_measured::<D, ALL>(rules, live, measured, [alpha, theta, q, elev], obs);
+        } else {
+            observe_states::<D>(rules, [alpha, theta, q, elev], obs);
         }
     }
 
@@ -461,7 +474,7 @@ impl Chunk {
         max_decisions: usize,
         autoreset: Autoreset,
         offset: usize,
-        mut out: Out<'_>,
+        raw: RawOut<'_>,
     ) -> ChunkEnds {
         let m = self.len();
         let d = rules.obs_dim;
@@ -476,7 +489,9 @@ impl Chunk {
         // Who flies: the kernel steps every plant, so those that do not (resetting,
         // waiting, or stopped within the step) get their state back afterwards.
         let mut held: Vec<(usize, PlantState)> = Vec::new();
-        let idle = self.start_step(out.reward);
+        let idle = self.start_step(&mut raw.reward[..m]);
+        // SAFETY: `start_step` wrote every reward.
+        let reward = unsafe { written(&mut raw.reward[..m]) };
         if idle > 0 {
             for j in 0..m {
                 if self.live[j] == 0.0 {
@@ -499,7 +514,7 @@ impl Chunk {
                 self.step_worlds(rules);
             }
             // Every sub-env flies through the first interval when none is idle.
-            self.tally_interval(rules, idle == 0 && r == 0, r == 0, out.reward);
+            self.tally_interval(rules, idle == 0 && r == 0, r == 0, reward);
             if r + 1 == rules.action_repeat {
                 break;
             }
@@ -522,7 +537,32 @@ impl Chunk {
         if let (Some(robust), Some(air)) = (&rules.robust, &mut self.air) {
             air.measure(robust, &self.live, &self.batch);
         }
-        self.finish_step(rules, idle == 0, max_decisions as f64, &mut out);
+        let mut finish = Finish {
+            obs: &mut raw.obs[..m * d],
+            reward,
+            terminated: &mut raw.terminated[..m],
+            truncated: &mut raw.truncated[..m],
+            elevator_deg: &mut raw.elevator_deg[..m],
+            altitude_m: &mut raw.altitude_m[..m],
+            stepped: &mut raw.stepped[..m],
+        };
+        self.finish_step(rules, idle == 0, max_decisions as f64, &mut finish);
+        let Finish {
+            obs,
+            terminated,
+            truncated,
+            stepped,
+            ..
+        } = finish;
+        // SAFETY: `finish_step` wrote every element of these.
+        let out = unsafe {
+            Out {
+                obs: written(obs),
+                terminated: written(terminated),
+                truncated: written(truncated),
+                stepped: written(stepped),
+            }
+        };
         if let Some(robust) = rules.robust.as_ref().filter(|r| r.sensor.is_some()) {
             if self.air.is_none() {
                 for j in 0..m {
@@ -534,11 +574,12 @@ impl Chunk {
                 }
             }
         }
+        // A fold, which vectorises (`any` stops early, so it reads a byte at a time).
         let ends = out
             .terminated
             .iter()
             .zip(out.truncated.iter())
-            .any(|(&a, &b)| a | b);
+            .fold(false, |any, (&a, &b)| any | a | b);
         let mut result = ChunkEnds::default();
         if ends {
             for j in 0..m {
@@ -581,6 +622,19 @@ impl Chunk {
     }
 }
 
+/// The observations of a step without sensors: each sub-env's state, as
+/// `Rules::observe`. Its own function for the reason `observe_measured` is.
+#[inline(always)]
+fn observe_states<const D: usize>(rules: &Rules, state: [&[f64]; 4], obs: &mut [MaybeUninit<f32>]) {
+    let m = state[0].len();
+    let [alpha, theta, q, elev] = state.map(|c| &c[..m]);
+    let obs = &mut obs[..m * D];
+    for j in 0..m {
+        let s = [alpha[j], theta[j], q[j], elev[j]];
+        rules.observe_into(&s, &mut obs[j * D..(j + 1) * D]);
+    }
+}
+
 /// The observations of a step with sensors: of a sub-env that stepped (`live`) its
 /// measurement (alpha, theta, q) and true elevator, of the others their state, as
 /// the single env's `Rules::observe` of `World::observed`. Its own function, every
@@ -591,7 +645,7 @@ fn observe_measured<const D: usize, const ALL: bool>(
     live: &[f64],
     measured: [&[f64]; 3],
     state: [&[f64]; 4],
-    obs: &mut [f32],
+    obs: &mut [MaybeUninit<f32>],
 ) {
     let m = live.len();
     let [ma, mt, mq] = measured.map(|c| &c[..m]);
@@ -604,7 +658,7 @@ fn observe_measured<const D: usize, const ALL: bool>(
         } else {
             [alpha[j], theta[j], q[j], elev[j]]
         };
-        rules.observe(&shown, &mut obs[j * D..(j + 1) * D]);
+        rules.observe_into(&shown, &mut obs[j * D..(j + 1) * D]);
     }
 }
 

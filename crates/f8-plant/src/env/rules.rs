@@ -1,6 +1,8 @@
 //! The env's rules, resolved once from a spec: what an action commands, what the tail
 //! takes, when the aircraft has departed, what a step pays, what the agent sees.
 
+use std::mem::MaybeUninit;
+
 use serde::{Deserialize, Serialize};
 
 use crate::env::tally::{outside, TallyRules};
@@ -122,9 +124,26 @@ impl Rules {
     #[inline(always)]
     pub fn observe(&self, state: &[f64; 4], obs: &mut [f32]) {
         for (i, o) in obs.iter_mut().enumerate().take(self.obs_dim) {
-            let v = state[i] as f32;
-            let h = self.obs_high[i];
-            *o = if v.is_nan() { 0.0 } else { v.max(-h).min(h) };
+            *o = self.shown(state, i);
+        }
+    }
+
+    /// [`Rules::observe`] into memory not yet written (a step's output array).
+    #[inline(always)]
+    pub(crate) fn observe_into(&self, state: &[f64; 4], obs: &mut [MaybeUninit<f32>]) {
+        for (i, o) in obs.iter_mut().enumerate().take(self.obs_dim) {
+            o.write(self.shown(state, i));
+        }
+    }
+
+    #[inline(always)]
+    fn shown(&self, state: &[f64; 4], i: usize) -> f32 {
+        let v = state[i] as f32;
+        let h = self.obs_high[i];
+        if v.is_nan() {
+            0.0
+        } else {
+            v.max(-h).min(h)
         }
     }
 }

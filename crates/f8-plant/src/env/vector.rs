@@ -13,7 +13,7 @@ use std::mem::MaybeUninit;
 
 use ndarray::{Array1, Array2, ArrayViewMut1, ArrayViewMut2};
 
-use crate::env::chunk::{Chunk, Input, RawOut};
+use crate::env::chunk::{Chunk, ChunkEnds, Input, RawOut};
 use crate::env::error::{EnvError, MAX_ENVS};
 use crate::env::pool;
 use crate::env::rules::{flat, Autoreset, Rules};
@@ -67,8 +67,8 @@ pub struct StepBatch {
 
 /// The step's outputs, written into arrays the caller provides (C-contiguous, one
 /// row per sub-env): `VectorEnv::step_into`. The Python binding passes numpy's own,
-/// made uninitialised: the step writes every element (each chunk zeroes its share
-/// on its own core first), so they need no zeroing on the stepping thread.
+/// made uninitialised: the step writes every element (each chunk its share, on its
+/// own core), so they need no zeroing.
 #[derive(Debug)]
 pub struct StepViews<'a> {
     pub observations: ArrayViewMut2<'a, MaybeUninit<f32>>,
@@ -379,7 +379,7 @@ impl VectorEnv {
         };
         let ends = self.step_inner(input, frozen, views)?;
         // SAFETY: a step that returns Ok has written every element of every output
-        // (each chunk zeroes its share, then writes it).
+        // (each chunk writes its share: `chunk::RawOut`).
         let (observations, rewards, terminated, truncated, elevator_deg, altitude_m, stepped) = unsafe {
             (
                 observations.assume_init(),
@@ -504,34 +504,30 @@ impl VectorEnv {
         let rules = &self.rules;
         let max_decisions = self.max_decisions.unwrap_or(usize::MAX);
         let chunk_len = self.chunk_len;
-        let mut jobs = Vec::with_capacity(self.chunks.len());
+        // Each chunk with its inputs and its share of the outputs, in order.
         let mut rest = out;
-        for (k, chunk) in self.chunks.iter_mut().enumerate() {
+        let jobs = self.chunks.iter_mut().enumerate().map(move |(k, chunk)| {
             let m = chunk.len();
-            let (part, tail) = rest.split_at(m, d);
+            let (part, tail) = std::mem::replace(&mut rest, RawOut::empty()).split_at(m, d);
             rest = tail;
             let offset = k * chunk_len;
-            jobs.push((chunk, input.range(offset, offset + m), offset, part));
-        }
+            (chunk, input.range(offset, offset + m), offset, part)
+        });
         let run = |(chunk, input, offset, part): (&mut Chunk, Input<'_>, usize, RawOut<'_>)| {
-            chunk.run(
-                rules,
-                input,
-                max_decisions,
-                autoreset,
-                offset,
-                part.zeroed(),
-            )
+            chunk.run(rules, input, max_decisions, autoreset, offset, part)
         };
         let mut ends = StepEnds::default();
-        let results = if self.parallel {
-            pool::run_all(jobs, run)
-        } else {
-            jobs.into_iter().map(run).collect()
-        };
-        for r in results {
+        let mut gather = |r: ChunkEnds| {
             ends.endings.extend(r.endings);
             ends.hungry.extend(r.hungry);
+        };
+        if self.parallel {
+            pool::run_all(jobs.collect(), run)
+                .into_iter()
+                .for_each(&mut gather);
+        } else {
+            // One after the other, with no list of jobs or of results to allocate.
+            jobs.map(run).for_each(&mut gather);
         }
         Ok(ends)
     }

@@ -573,24 +573,46 @@ fn split_vector_matches_singles(n: usize) {
 }
 
 /// `step_into` writes every element of the arrays it is given, whatever they held
-/// (the Python binding hands it numpy's uninitialised `empty` arrays): filled with
-/// NaN and `true` first, they come out as `step`'s own, for a vector small enough for
-/// one chunk, one split into chunks, and one split over threads.
+/// (the Python binding hands it numpy's uninitialised `empty` arrays, which the
+/// chunks write without zeroing first): filled with NaN and `true` first, they come
+/// out as `step`'s own, for a vector small enough for one chunk, one split into
+/// chunks, and one split over threads; for the nominal plant, the lag's four
+/// observations, and the drawn plants with sensors (in lanes, and one by one where
+/// a delay and a discrete gust keep them out of the lanes).
 #[test]
 fn step_into_overwrites_every_output() {
+    let mut delayed = EnvSpec::builtin("F8StallRobust-v0").unwrap();
+    let turbulence = delayed.turbulence.as_mut().unwrap();
+    (turbulence.gust_amplitude_m_s, turbulence.gust_length_m) = (5.0, 120.0);
+    delayed.sensor.as_mut().unwrap().delay_intervals = 2;
+    delayed.validate().unwrap();
+    let specs = [
+        spec_with(Model::Affine, false, 0.01, 1, 0.3),
+        spec_with(Model::Full, true, 0.01, 2, 0.3),
+        EnvSpec::builtin("F8StallRobust-v0").unwrap(),
+        delayed,
+    ];
+    for spec in &specs {
+        for n in [5, 700, 2101] {
+            overwrites_every_output(spec, n);
+        }
+    }
+}
+
+fn overwrites_every_output(spec: &EnvSpec, n: usize) {
     use f8_plant::env::StepViews;
     use ndarray::{Array1, Array2};
     use std::mem::MaybeUninit;
-    let spec = spec_with(Model::Affine, false, 0.01, 1, 0.3);
-    for n in [5, 700, 2101] {
+    {
         let starts: Vec<PlantState> = (0..4 * n)
             .map(|k| state((k * 7) as f64 % 40.0, 1.0, -((k % 5) as f64)))
             .collect();
         let make = || {
-            let mut v = VectorEnv::new(&spec, n, Some(3), Autoreset::NextStep).unwrap();
+            let mut v = VectorEnv::new(spec, n, Some(3), Autoreset::NextStep).unwrap();
             for i in 0..n {
-                v.push_initial_states(i, &starts[4 * i..4 * i + 4]).unwrap();
-                v.reset_env(i, None).unwrap();
+                v.push_initial_states(i, &starts[4 * i + 1..4 * i + 4])
+                    .unwrap();
+                v.reset_env_seeded(i, starts[4 * i], i as u64).unwrap();
             }
             v
         };
