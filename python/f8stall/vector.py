@@ -181,9 +181,30 @@ class F8StallVectorEnv(VectorEnv):
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        if self._rngs[0] is None:
-            raise RuntimeError("step() before reset(): call reset() first")
-        out = self._step(actions)
+        # One frame and no attribute lookups on the common step (no endings, no
+        # refill, nominal plant): at 64 sub-envs the Python around the native step
+        # was a tenth of the call.
+        try:
+            obs, rewards, terminated, truncated, info, extra = self._core.step(actions)
+        except Exception:
+            if self._rngs[0] is None:
+                raise RuntimeError("step() before reset(): call reset() first") from None
+            raise
+        if extra is None and not self._stochastic:
+            return obs, rewards, terminated, truncated, info
+        return self._settle(obs, rewards, terminated, truncated, info, extra)
+
+    def _settle(
+        self,
+        obs: np.ndarray,
+        rewards: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        info: dict[str, Any],
+        extra: tuple[np.ndarray, dict[str, Any] | None] | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """The rest of a step that refilled, ended or drew plants."""
+        out = self._ended(obs, rewards, terminated, truncated, info, extra)
         if not self._stochastic:
             return out
         # The new episodes' reset infos (their plants), where SyncVectorEnv puts them:
@@ -199,10 +220,16 @@ class F8StallVectorEnv(VectorEnv):
             info = self._add_info(info, {"plant": self.plant(int(i))}, int(i))
         return obs, rewards, terminated, truncated, info
 
-    def _step(
-        self, actions: np.ndarray
+    def _ended(
+        self,
+        obs: np.ndarray,
+        rewards: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        info: dict[str, Any],
+        extra: tuple[np.ndarray, dict[str, Any] | None] | None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        obs, rewards, terminated, truncated, info, extra = self._core.step(actions)
+        """Refills the emptied queues; the endings' metrics into ``info``."""
         if extra is None:
             return obs, rewards, terminated, truncated, info
         hungry, ended = extra

@@ -1,6 +1,6 @@
 //! Actions from Python: validated (type, shape, finiteness) before they reach the
-//! core. Arrays are read through numpy's checked views only, never through a raw
-//! pointer: an unaligned or strided array is copied by numpy first.
+//! core. Arrays are read in place only when aligned and C-contiguous; an unaligned or
+//! strided array is copied by numpy first.
 
 use numpy::{PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -90,8 +90,18 @@ fn read<T: numpy::Element + Copy + Into<f64>>(
     if !ok_shape(shape) {
         return Err(wrong_shape(shape, &expected()));
     }
-    let view = a.readonly();
-    let values = view.as_slice()?;
+    if !aligned_contiguous(a) {
+        return Err(PyTypeError::new_err(
+            "internal: an action array reached the reader unaligned or strided",
+        ));
+    }
+    // Not `readonly()`: its borrow registry (a capsule lookup, a hash map insert and
+    // removal) costs more than reading the actions of a 64-env step. It guards
+    // against other Rust code holding the array mutably, and this crate never borrows
+    // a caller's action array.
+    // SAFETY: the array is aligned and C-contiguous (just checked); the GIL is held
+    // and no Python code runs while `values` lives, so nothing writes it meanwhile.
+    let values = unsafe { a.as_slice() }?;
     for (o, &v) in out.iter_mut().zip(values) {
         *o = v.into();
     }

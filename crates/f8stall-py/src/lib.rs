@@ -10,6 +10,7 @@ mod controller;
 mod env;
 mod errors;
 mod metrics;
+mod outputs;
 mod policy;
 mod protocol;
 mod region;

@@ -15,6 +15,7 @@ use pyo3::types::{PyDict, PyTuple};
 use crate::action;
 use crate::errors::env_error;
 use crate::metrics::{MASKED_METRIC_NAMES, METRIC_NAMES};
+use crate::outputs::{Outputs, Recycler};
 use crate::spec::{plant_state, Spec};
 
 /// Sub-envs from which a step releases the GIL: below, releasing and taking it back
@@ -25,6 +26,7 @@ const DETACH_FROM: usize = 256;
 pub struct VectorCore {
     env: VectorEnv,
     actions: Vec<f64>,
+    recycler: Recycler,
 }
 
 fn autoreset_from(name: &str) -> PyResult<Autoreset> {
@@ -82,15 +84,19 @@ fn scatter<'py, T: numpy::Element + Copy>(
     array
 }
 
-/// What ended: `{mask, metrics: {name: N-long array, "_" + name: mask}, final_obs (N,
-/// d), episode_return, episode_steps}`, the metrics already in the batched info's form
-/// (each with its mask, in `METRIC_NAMES`' order); `recovery_time_s` NaN where there
-/// is none.
+/// What ended: `{mask, metrics: {name: N-long array, "_" + name: mask}}`, the metrics
+/// already in the batched info's form (each with its mask, in `METRIC_NAMES`' order;
+/// `recovery_time_s` NaN where there is none); with `same_step`, also `final_obs` (N,
+/// d), `episode_return` and `episode_steps`, which only SAME_STEP's info reports.
+///
+/// Every array is N long and zeroed, so an ending step of 4096 sub-envs writes about
+/// 300 KB here (480 KB with `same_step`): the arrays a mode does not report are not made.
 fn endings_dict<'py>(
     py: Python<'py>,
     n: usize,
     d: usize,
     endings: &[Ending],
+    same_step: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let mask = scatter(py, n, endings, |_| true);
     let m = PyDict::new(py);
@@ -119,6 +125,12 @@ fn endings_dict<'py>(
         scatter(py, n, endings, |e| e.metrics.steps as i64).into_any(),
     )?;
     put(10, f(|e| e.metrics.final_alpha_deg))?;
+    let out = PyDict::new(py);
+    out.set_item(pyo3::intern!(py, "mask"), &mask)?;
+    out.set_item(pyo3::intern!(py, "metrics"), m)?;
+    if !same_step {
+        return Ok(out);
+    }
     let final_obs = PyArray2::<f32>::zeros(py, [n, d], false);
     {
         // SAFETY: the array was made just above and nothing else holds it yet.
@@ -127,9 +139,6 @@ fn endings_dict<'py>(
             rows[e.index * d..(e.index + 1) * d].copy_from_slice(&e.final_observation[..d]);
         }
     }
-    let out = PyDict::new(py);
-    out.set_item(pyo3::intern!(py, "mask"), &mask)?;
-    out.set_item(pyo3::intern!(py, "metrics"), m)?;
     out.set_item(pyo3::intern!(py, "final_obs"), final_obs)?;
     out.set_item(
         pyo3::intern!(py, "episode_return"),
@@ -160,6 +169,7 @@ impl VectorCore {
         Ok(VectorCore {
             env,
             actions: vec![0.0; num_envs],
+            recycler: Recycler::default(),
         })
     }
 
@@ -276,34 +286,20 @@ impl VectorCore {
     ) -> PyResult<Bound<'py, PyTuple>> {
         action::batch(actions, &mut self.actions)?;
         let (n, d) = (self.env.num_envs(), self.env.rules().obs_dim);
-        // numpy's own arrays, uninitialised (`np.empty`): the core writes every
-        // element, each chunk's share on the core that steps it.
-        // SAFETY: nothing reads these arrays before the core has written them: they
-        // leave this function only after a step that returned Ok.
-        let (obs, rewards, terminated, truncated, elevator_deg, altitude_m, stepped) = unsafe {
-            (
-                PyArray2::<f32>::new(py, [n, d], false),
-                PyArray1::<f64>::new(py, n, false),
-                PyArray1::<bool>::new(py, n, false),
-                PyArray1::<bool>::new(py, n, false),
-                PyArray1::<f64>::new(py, n, false),
-                PyArray1::<f64>::new(py, n, false),
-                PyArray1::<bool>::new(py, n, false),
-            )
-        };
-        // SAFETY: the arrays were made just above, C-contiguous and aligned, and
-        // nothing else holds them yet, so these are the only views of their memory
-        // while the core writes; `MaybeUninit<T>` has `T`'s layout and no validity
-        // requirement.
+        let out = self.recycler.outputs(py, n, d);
+        // SAFETY: the arrays are C-contiguous, aligned and of these shapes (new, or
+        // checked by the recycler), and nothing else holds them, so these are the only
+        // views of their memory while the core writes; `MaybeUninit<T>` has `T`'s
+        // layout and no validity requirement.
         let views = unsafe {
             StepViews {
-                observations: slots2(&obs, n, d),
-                rewards: slots1(&rewards, n),
-                terminated: slots1(&terminated, n),
-                truncated: slots1(&truncated, n),
-                elevator_deg: slots1(&elevator_deg, n),
-                altitude_m: slots1(&altitude_m, n),
-                stepped: slots1(&stepped, n),
+                observations: slots2(&out.obs, n, d),
+                rewards: slots1(&out.rewards, n),
+                terminated: slots1(&out.terminated, n),
+                truncated: slots1(&out.truncated, n),
+                elevator_deg: slots1(&out.elevator_deg, n),
+                altitude_m: slots1(&out.altitude_m, n),
+                stepped: slots1(&out.stepped, n),
             }
         };
         let result = if n >= DETACH_FROM {
@@ -313,6 +309,16 @@ impl VectorCore {
             self.env.step_into(&self.actions, views)
         };
         let ends = result.map_err(env_error)?;
+        self.recycler.keep(&out);
+        let Outputs {
+            obs,
+            rewards,
+            terminated,
+            truncated,
+            elevator_deg,
+            altitude_m,
+            stepped,
+        } = out;
         let info = PyDict::new(py);
         info.set_item(pyo3::intern!(py, "elevator_deg"), &elevator_deg)?;
         info.set_item(pyo3::intern!(py, "_elevator_deg"), &stepped)?;
@@ -324,7 +330,8 @@ impl VectorCore {
             let ended: Bound<'py, PyAny> = if ends.endings.is_empty() {
                 py.None().into_bound(py)
             } else {
-                endings_dict(py, n, d, &ends.endings)?.into_any()
+                let same_step = self.env.autoreset() == Autoreset::SameStep;
+                endings_dict(py, n, d, &ends.endings, same_step)?.into_any()
             };
             let hungry: Vec<i64> = ends.hungry.iter().map(|&i| i as i64).collect();
             (PyArray1::from_vec(py, hungry), ended)
