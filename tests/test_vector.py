@@ -311,3 +311,103 @@ def test_large_vector_envs_stepped_from_two_threads_at_once_match_stepping_alone
     for seed in (1, 2):
         np.testing.assert_array_equal(together[seed][0], alone[seed][0])
         np.testing.assert_array_equal(together[seed][1], alone[seed][1])
+
+
+def _deep(v):
+    if v.dtype == object:  # final_obs: one array (or None) per sub-env
+        return [None if x is None else np.copy(x) for x in v]
+    return np.copy(v)
+
+
+def _snapshot(out):
+    obs, rewards, terminated, truncated, info = out
+    infos = {k: _deep(v) for k, v in info.items() if isinstance(v, np.ndarray)}
+    return [np.copy(obs), np.copy(rewards), np.copy(terminated), np.copy(truncated), infos]
+
+
+def _same(out, snap):
+    obs, rewards, terminated, truncated, info = out
+    for got, want in zip([obs, rewards, terminated, truncated], snap[:4], strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert {k for k, v in info.items() if isinstance(v, np.ndarray)} == set(snap[4])
+    for k, want in snap[4].items():
+        if isinstance(want, list):
+            assert [x is None for x in info[k]] == [x is None for x in want]
+            for got, w in zip(info[k], want, strict=True):
+                if w is not None:
+                    np.testing.assert_array_equal(got, w)
+        else:
+            np.testing.assert_array_equal(info[k], want)
+
+
+@pytest.mark.parametrize(
+    "env_id, mode",
+    [
+        ("F8Stall-v0", AutoresetMode.NEXT_STEP),
+        ("F8Stall-v0", AutoresetMode.SAME_STEP),
+        ("F8StallRobust-v0", AutoresetMode.NEXT_STEP),
+    ],
+)
+def test_outputs_the_caller_holds_are_never_written_again(env_id, mode):
+    # The core reuses a step's arrays and info dict two steps later when nobody else
+    # holds them: whatever the caller keeps (the outputs, a view, an info dict it
+    # added to, an array made read-only) must stay as it was returned.
+    env = gym.make_vec(
+        env_id,
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode=mode,
+        max_episode_steps=7,
+    )
+    env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    kept, snaps, views = [], [], []
+    for k in range(40):
+        out = env.step(rng.uniform(-1, 1, (3, 1)).astype(np.float32))
+        if k % 5 == 0:
+            kept.append(out)
+            snaps.append(_snapshot(out))
+        elif k % 5 == 1:
+            views.append((out[0][1:], np.copy(out[0][1:])))
+        elif k % 5 == 2:
+            out[4]["mine"] = k  # a wrapper's key; the dict is then let go
+        elif k % 5 == 3:
+            out[0].flags.writeable = False
+        del out
+        _, _, _, _, info = env.step(np.zeros((3, 1), np.float32))
+        assert "mine" not in info
+    for out, snap in zip(kept, snaps, strict=True):
+        _same(out, snap)
+    for view, copy in views:
+        np.testing.assert_array_equal(view, copy)
+    for _ in range(6):
+        obs, rewards, terminated, truncated, info = env.step(np.zeros((3, 1), np.float32))
+        assert obs.flags.writeable and rewards.flags.writeable
+
+
+def test_the_common_step_is_one_native_call_and_the_env_is_still_collected():
+    import gc
+    import weakref
+
+    env = make_vec()
+    assert type(env.step).__name__ == "builtin_function_or_method"
+    # Where Python has work to do at every step, the class's own step runs.
+    for kwargs in ({"autoreset_mode": AutoresetMode.SAME_STEP},):
+        assert not isinstance(make_vec(**kwargs).step, type(env.step))
+    robust = gym.make_vec("F8StallRobust-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    assert not isinstance(robust.step, type(env.step))
+
+    class Mine(F8StallVectorEnv):
+        def step(self, actions):
+            return super().step(actions)
+
+    mine = Mine(num_envs=2)
+    assert mine.step.__func__ is Mine.step
+    mine.reset(seed=0)
+    assert mine.step(np.zeros((2, 1), np.float32))[0].shape == (2, 3)
+    # The env and its core hold each other (the refill callback): the cycle collector
+    # frees them.
+    ref = weakref.ref(env)
+    del env
+    gc.collect()
+    assert ref() is None

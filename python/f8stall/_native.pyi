@@ -1,6 +1,7 @@
 """Type stubs of the native module (crates/f8stall-py), checked by ``make lint``
 (``python -m mypy.stubtest f8stall._native``)."""
 
+from collections.abc import Callable
 from typing import Any, final
 
 import numpy as np
@@ -149,6 +150,16 @@ class VectorCore:
         dict[str, npt.NDArray[Any]],
         tuple[npt.NDArray[np.int64], dict[str, Any] | None] | None,
     ]: ...
+    def step_whole(
+        self, actions: Any
+    ) -> tuple[
+        npt.NDArray[np.float32],
+        npt.NDArray[np.float64],
+        npt.NDArray[np.bool_],
+        npt.NDArray[np.bool_],
+        dict[str, npt.NDArray[Any]],
+    ]: ...
+    def set_refill(self, refill: Callable[[npt.NDArray[np.int64]], None] | None) -> None: ...
     @property
     def num_envs(self) -> int: ...
     @property

@@ -31,8 +31,11 @@ class F8StallVectorEnv(VectorEnv):
     ``s + i``, autoresets included.
 
     Actions: ``(N, 1)`` (or ``(N,)``) float32. Observations: ``(N, 3)`` float32 (4
-    with the lag), written by Rust straight into the array returned (a new one each
-    step: nothing is copied after the plant step, and the caller may keep it).
+    with the lag), written by Rust straight into the array returned: nothing is copied
+    after the plant step, and the caller may keep it. The arrays and the info dict of a
+    step that nobody holds any more (no reference, view or weak reference left) are
+    written again two steps later instead of new ones being made; what the caller
+    keeps is never written again.
 
     ``autoreset_mode``: ``AutoresetMode.NEXT_STEP`` (Gymnasium's default: the step
     after an episode ends resets that sub-env, ignoring its action, with reward 0) or
@@ -107,6 +110,16 @@ class F8StallVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._seeds: list[int | None] = [None] * self.num_envs
+        if (
+            type(self).step is F8StallVectorEnv.step
+            and not self._stochastic
+            and mode != AutoresetMode.SAME_STEP
+        ):
+            # The whole step in one native call, no Python frame: there is no plant
+            # info to add nor final_* to build, and the core calls back only to refill
+            # emptied queues (a subclass's own step is left alone).
+            self._core.set_refill(self._refill)
+            self.step = self._core.step_whole
 
     def _refill(self, indices: np.ndarray) -> None:
         draws = [draw_episodes(self.plant_spec, self._rngs[i], self.draws_ahead) for i in indices]

@@ -1,24 +1,28 @@
-//! The numpy arrays a vector step returns, recycled once nobody else holds them.
+//! The numpy arrays and the info dict a vector step returns, recycled once nobody
+//! else holds them.
 //!
-//! Making and freeing seven numpy arrays costs about 0.65 us (measured from Python),
-//! a fifth of a 64-env step. The core keeps the arrays of its last two steps; an array
-//! of two steps ago that only the core still references (reference count 1, no weak
-//! reference, and still writeable, C-contiguous, aligned, owning its data, of its
-//! shape and dtype) cannot be observed by anyone, so the step writes into it and
-//! returns it again. Any array the caller kept, viewed, exported or wrapped (a view or
-//! a `torch.from_numpy` tensor holds a reference) is left alone and a new one made.
-//! Two steps, not one: in `obs, ... = env.step(a)` the names still hold the previous
-//! step's arrays while the next step runs. numpy recycles its temporaries on the same
-//! test (reference count 1).
+//! Making and freeing seven numpy arrays and the info dict cost about 0.8 us (measured
+//! from Python), a quarter of a 64-env step. The core keeps the outputs of its last two
+//! steps. An array of two steps ago that only the core still references (reference
+//! count 1, no weak reference, and still writeable, C-contiguous, aligned, owning its
+//! data, of its shape and dtype) cannot be observed by anyone, so the step writes into
+//! it and returns it again. Any array the caller kept, viewed, exported or wrapped (a
+//! view or a `torch.from_numpy` tensor holds a reference) is left alone and a new one
+//! made. The info dict likewise, when only the core holds it and it still maps its
+//! four keys, and only them, to the arrays it was given: then it is returned as it is,
+//! since those arrays are the ones reused. Two steps, not one: in
+//! `obs, ... = env.step(a)` the names still hold the previous step's outputs while the
+//! next step runs. numpy recycles its temporaries on the same test (reference count 1).
 
 use numpy::npyffi::flags::{
     NPY_ARRAY_ALIGNED, NPY_ARRAY_C_CONTIGUOUS, NPY_ARRAY_OWNDATA, NPY_ARRAY_WRITEABLE,
 };
-use numpy::{Element, PyArray1, PyArray2, PyArrayDescrMethods, PyUntypedArrayMethods};
+use numpy::{Element, PyArray1, PyArray2, PyArrayDescr, PyUntypedArrayMethods};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
-/// One step's arrays: observations `(n, d)` float32, then the N-long rewards,
-/// terminated, truncated, elevator_deg, altitude_m and stepped.
+/// One step's outputs: observations `(n, d)` float32, then the N-long rewards,
+/// terminated, truncated, elevator_deg, altitude_m and stepped, and the info dict.
 pub struct Outputs<'py> {
     pub obs: Bound<'py, PyArray2<f32>>,
     pub rewards: Bound<'py, PyArray1<f64>>,
@@ -27,9 +31,11 @@ pub struct Outputs<'py> {
     pub elevator_deg: Bound<'py, PyArray1<f64>>,
     pub altitude_m: Bound<'py, PyArray1<f64>>,
     pub stepped: Bound<'py, PyArray1<bool>>,
+    /// `{elevator_deg, _elevator_deg: stepped, altitude_m, _altitude_m: stepped}`.
+    pub info: Bound<'py, PyDict>,
 }
 
-/// The arrays of one earlier step, held by the core.
+/// The outputs of one earlier step, held by the core.
 struct Held {
     obs: Py<PyArray2<f32>>,
     rewards: Py<PyArray1<f64>>,
@@ -38,88 +44,181 @@ struct Held {
     elevator_deg: Py<PyArray1<f64>>,
     altitude_m: Py<PyArray1<f64>>,
     stepped: Py<PyArray1<bool>>,
+    info: Py<PyDict>,
 }
 
-/// The arrays of the core's last two steps.
-#[derive(Default)]
+/// The outputs of the core's last two steps.
 pub struct Recycler {
     held: [Option<Held>; 2],
     /// Which of `held` is the older step's.
     older: usize,
+    /// numpy's descriptors of float32, float64 and bool, held to compare by address.
+    dtypes: [Py<PyArrayDescr>; 3],
 }
 
-/// Whether nobody but the core can reach `array`, and it is still the array the step
-/// made: its only reference is the core's, and its shape, dtype and flags are as made.
+/// The reference count of `object`.
+fn count(object: &Bound<'_, PyAny>) -> isize {
+    // SAFETY: reads the count of a live object while the GIL is held.
+    unsafe { pyo3::ffi::Py_REFCNT(object.as_ptr()) }
+}
+
+/// Whether nobody but the core (and `others` references it knows of) can reach
+/// `array`, and it is still the array the step made: shape, dtype and flags as made.
 fn unobserved<T: Element, D: numpy::ndarray::Dimension>(
     array: &Bound<'_, numpy::PyArray<T, D>>,
+    others: isize,
     shape: &[usize],
+    dtype: &Py<PyArrayDescr>,
 ) -> bool {
     const AS_MADE: i32 =
         NPY_ARRAY_WRITEABLE | NPY_ARRAY_C_CONTIGUOUS | NPY_ARRAY_ALIGNED | NPY_ARRAY_OWNDATA;
-    // SAFETY: reads the reference count and three fields of a live array object
-    // while the GIL is held.
-    let (count, flags, weakrefs, descr) = unsafe {
+    // SAFETY: reads three fields of a live array object while the GIL is held.
+    let (flags, weakrefs, descr) = unsafe {
         let fields = &(*array.as_array_ptr()).fields;
-        let count = pyo3::ffi::Py_REFCNT(array.as_ptr());
-        (count, fields.flags, fields.weakreflist, fields.descr)
+        (fields.flags, fields.weakreflist, fields.descr)
     };
-    // `array` is the core's own reference, so a count of 1 is the core's alone. The
-    // dtype as made: numpy's one descriptor of `T` (an in-place `a.dtype = ..` sets
-    // another).
-    count == 1
+    // `array` is the core's own reference. The dtype as made: numpy's one descriptor
+    // of `T`, `dtype` (an in-place `a.dtype = ..` sets another).
+    count(array.as_any()) == 1 + others
         && weakrefs.is_null()
         && flags & AS_MADE == AS_MADE
         && array.shape() == shape
-        && descr == T::get_dtype(array.py()).as_dtype_ptr()
+        && descr == dtype.as_ptr().cast()
 }
 
 /// `old` when nobody else holds it, else a new uninitialised array of `shape`.
 fn reuse_or_make<'py, T: Element, D: numpy::ndarray::Dimension>(
-    py: Python<'py>,
-    old: Option<Py<numpy::PyArray<T, D>>>,
+    old: Option<Bound<'py, numpy::PyArray<T, D>>>,
+    others: isize,
     shape: &[usize],
+    dtype: &Py<PyArrayDescr>,
     make: impl FnOnce() -> Bound<'py, numpy::PyArray<T, D>>,
 ) -> Bound<'py, numpy::PyArray<T, D>> {
-    match old.map(|o| o.into_bound(py)) {
-        Some(o) if unobserved(&o, shape) => o,
+    match old {
+        Some(o) if unobserved(&o, others, shape, dtype) => o,
         _ => make(),
     }
 }
 
+/// The info dict's keys, in the order they are set.
+fn keys(py: Python<'_>) -> [&Bound<'_, pyo3::types::PyString>; 4] {
+    [
+        pyo3::intern!(py, "elevator_deg"),
+        pyo3::intern!(py, "_elevator_deg"),
+        pyo3::intern!(py, "altitude_m"),
+        pyo3::intern!(py, "_altitude_m"),
+    ]
+}
+
+/// Whether only the core holds `info` and it maps its four keys, and nothing else, to
+/// `values`.
+fn info_untouched(info: &Bound<'_, PyDict>, values: [&Bound<'_, PyAny>; 4]) -> bool {
+    count(info.as_any()) == 1
+        && info.len() == 4
+        && keys(info.py()).iter().zip(values).all(|(k, v)| {
+            // Comparing with a key of the caller's own type may run its `__eq__`,
+            // which cannot reach this dict: only the core holds it.
+            matches!(info.get_item(k), Ok(Some(got)) if got.is(v))
+        })
+}
+
 impl Recycler {
-    /// The arrays for the next step: the older held step's where nobody else holds
-    /// them, new ones otherwise. Their contents are unspecified: the step writes every
-    /// element.
-    pub fn outputs<'py>(&mut self, py: Python<'py>, n: usize, d: usize) -> Outputs<'py> {
-        let old = self.held[self.older].take();
-        let (o, r, te, tr, e, a, s) = match old {
-            Some(h) => (
-                Some(h.obs),
-                Some(h.rewards),
-                Some(h.terminated),
-                Some(h.truncated),
-                Some(h.elevator_deg),
-                Some(h.altitude_m),
-                Some(h.stepped),
-            ),
-            None => (None, None, None, None, None, None, None),
-        };
-        // SAFETY (each `new`): an uninitialised array is only handed to the step, which
-        // writes every element before anything reads it.
-        unsafe {
-            Outputs {
-                obs: reuse_or_make(py, o, &[n, d], || PyArray2::new(py, [n, d], false)),
-                rewards: reuse_or_make(py, r, &[n], || PyArray1::new(py, n, false)),
-                terminated: reuse_or_make(py, te, &[n], || PyArray1::new(py, n, false)),
-                truncated: reuse_or_make(py, tr, &[n], || PyArray1::new(py, n, false)),
-                elevator_deg: reuse_or_make(py, e, &[n], || PyArray1::new(py, n, false)),
-                altitude_m: reuse_or_make(py, a, &[n], || PyArray1::new(py, n, false)),
-                stepped: reuse_or_make(py, s, &[n], || PyArray1::new(py, n, false)),
-            }
+    pub fn new(py: Python<'_>) -> Recycler {
+        Recycler {
+            held: [None, None],
+            older: 0,
+            dtypes: [
+                f32::get_dtype(py).unbind(),
+                f64::get_dtype(py).unbind(),
+                bool::get_dtype(py).unbind(),
+            ],
         }
     }
 
-    /// Keeps a step's arrays (after the step wrote them) as the newest held step's.
+    /// The outputs for the next step: the older held step's where nobody else holds
+    /// them, new ones otherwise. The arrays' contents are unspecified (the step writes
+    /// every element); the info dict maps its keys to these arrays.
+    pub fn outputs<'py>(&mut self, py: Python<'py>, n: usize, d: usize) -> Outputs<'py> {
+        let old = self.held[self.older].take().map(|h| {
+            (
+                h.obs.into_bound(py),
+                h.rewards.into_bound(py),
+                h.terminated.into_bound(py),
+                h.truncated.into_bound(py),
+                h.elevator_deg.into_bound(py),
+                h.altitude_m.into_bound(py),
+                h.stepped.into_bound(py),
+                h.info.into_bound(py),
+            )
+        });
+        let (o, r, te, tr, e, a, s, info) = match old {
+            Some((o, r, te, tr, e, a, s, info)) => {
+                let values = [e.as_any(), s.as_any(), a.as_any(), s.as_any()];
+                // A dict still as made holds one reference to each info array and two
+                // to `stepped`; any other is dropped first, which frees it if only the
+                // core held it (a wrapper may add keys to a dict it then lets go).
+                let info = info_untouched(&info, values).then_some(info);
+                (
+                    Some(o),
+                    Some(r),
+                    Some(te),
+                    Some(tr),
+                    Some(e),
+                    Some(a),
+                    Some(s),
+                    info,
+                )
+            }
+            None => (None, None, None, None, None, None, None, None),
+        };
+        let (in_info, twice_in_info) = if info.is_some() { (1, 2) } else { (0, 0) };
+        let [f32_, f64_, bool_] = &self.dtypes;
+        // SAFETY (each `new`): an uninitialised array is only handed to the step, which
+        // writes every element before anything reads it.
+        let (obs, rewards, terminated, truncated, elevator_deg, altitude_m, stepped) = unsafe {
+            (
+                reuse_or_make(o, 0, &[n, d], f32_, || PyArray2::new(py, [n, d], false)),
+                reuse_or_make(r, 0, &[n], f64_, || PyArray1::new(py, n, false)),
+                reuse_or_make(te, 0, &[n], bool_, || PyArray1::new(py, n, false)),
+                reuse_or_make(tr, 0, &[n], bool_, || PyArray1::new(py, n, false)),
+                reuse_or_make(e, in_info, &[n], f64_, || PyArray1::new(py, n, false)),
+                reuse_or_make(a, in_info, &[n], f64_, || PyArray1::new(py, n, false)),
+                reuse_or_make(s, twice_in_info, &[n], bool_, || {
+                    PyArray1::new(py, n, false)
+                }),
+            )
+        };
+        let values = [
+            elevator_deg.as_any(),
+            stepped.as_any(),
+            altitude_m.as_any(),
+            stepped.as_any(),
+        ];
+        // The old dict again only with all three of its arrays (one of them may have
+        // been held where the dict was not).
+        let info = match info {
+            Some(info) if info_untouched(&info, values) => info,
+            _ => {
+                let info = PyDict::new(py);
+                for (k, v) in keys(py).iter().zip(values) {
+                    info.set_item(k, v).expect("a str key into a new dict");
+                }
+                info
+            }
+        };
+        Outputs {
+            obs,
+            rewards,
+            terminated,
+            truncated,
+            elevator_deg,
+            altitude_m,
+            stepped,
+            info,
+        }
+    }
+
+    /// Keeps a step's outputs (after the step wrote them) as the newest held step's.
     pub fn keep(&mut self, out: &Outputs<'_>) {
         let slot = self.older;
         self.held[slot] = Some(Held {
@@ -130,6 +229,7 @@ impl Recycler {
             elevator_deg: out.elevator_deg.clone().unbind(),
             altitude_m: out.altitude_m.clone().unbind(),
             stepped: out.stepped.clone().unbind(),
+            info: out.info.clone().unbind(),
         });
         self.older = 1 - slot;
     }

@@ -8,9 +8,10 @@ use std::mem::MaybeUninit;
 
 use numpy::ndarray::{ArrayViewMut1, ArrayViewMut2};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
+use pyo3::{PyTraverseError, PyVisit};
 
 use crate::action;
 use crate::errors::env_error;
@@ -27,6 +28,8 @@ pub struct VectorCore {
     env: VectorEnv,
     actions: Vec<f64>,
     recycler: Recycler,
+    /// `step_whole`'s refill of emptied queues (Python's draws).
+    refill: Option<Py<PyAny>>,
 }
 
 fn autoreset_from(name: &str) -> PyResult<Autoreset> {
@@ -151,6 +154,81 @@ fn endings_dict<'py>(
     Ok(out)
 }
 
+/// One step's results, before they are packed for Python.
+struct StepParts<'py> {
+    obs: Bound<'py, PyArray2<f32>>,
+    rewards: Bound<'py, PyArray1<f64>>,
+    terminated: Bound<'py, PyArray1<bool>>,
+    truncated: Bound<'py, PyArray1<bool>>,
+    info: Bound<'py, PyDict>,
+    /// The sub-envs whose queue of initial states ran empty, if any.
+    hungry: Option<Bound<'py, PyArray1<i64>>>,
+    /// The dict of `endings_dict`, if some episode ended.
+    ended: Option<Bound<'py, PyDict>>,
+}
+
+impl VectorCore {
+    fn step_parts<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<StepParts<'py>> {
+        action::batch(actions, &mut self.actions)?;
+        let (n, d) = (self.env.num_envs(), self.env.rules().obs_dim);
+        let out = self.recycler.outputs(py, n, d);
+        // SAFETY: the arrays are C-contiguous, aligned and of these shapes (new, or
+        // checked by the recycler), and nothing else holds them, so these are the only
+        // views of their memory while the core writes; `MaybeUninit<T>` has `T`'s
+        // layout and no validity requirement.
+        let views = unsafe {
+            StepViews {
+                observations: slots2(&out.obs, n, d),
+                rewards: slots1(&out.rewards, n),
+                terminated: slots1(&out.terminated, n),
+                truncated: slots1(&out.truncated, n),
+                elevator_deg: slots1(&out.elevator_deg, n),
+                altitude_m: slots1(&out.altitude_m, n),
+                stepped: slots1(&out.stepped, n),
+            }
+        };
+        let result = if n >= DETACH_FROM {
+            let (env, actions) = (&mut self.env, &self.actions);
+            py.detach(move || env.step_into(actions, views))
+        } else {
+            self.env.step_into(&self.actions, views)
+        };
+        let ends = result.map_err(env_error)?;
+        self.recycler.keep(&out);
+        let Outputs {
+            obs,
+            rewards,
+            terminated,
+            truncated,
+            info,
+            ..
+        } = out;
+        let ended = if ends.endings.is_empty() {
+            None
+        } else {
+            let same_step = self.env.autoreset() == Autoreset::SameStep;
+            Some(endings_dict(py, n, d, &ends.endings, same_step)?)
+        };
+        let hungry = (!ends.hungry.is_empty()).then(|| {
+            let hungry: Vec<i64> = ends.hungry.iter().map(|&i| i as i64).collect();
+            PyArray1::from_vec(py, hungry)
+        });
+        Ok(StepParts {
+            obs,
+            rewards,
+            terminated,
+            truncated,
+            info,
+            hungry,
+            ended,
+        })
+    }
+}
+
 #[pymethods]
 impl VectorCore {
     /// `max_steps`: truncation after that many steps too (None: at the spec's horizon
@@ -159,6 +237,7 @@ impl VectorCore {
     #[new]
     #[pyo3(signature = (spec, num_envs, max_steps, autoreset))]
     fn new(
+        py: Python<'_>,
         spec: &Spec,
         num_envs: usize,
         max_steps: Option<usize>,
@@ -169,7 +248,8 @@ impl VectorCore {
         Ok(VectorCore {
             env,
             actions: vec![0.0; num_envs],
-            recycler: Recycler::default(),
+            recycler: Recycler::new(py),
+            refill: None,
         })
     }
 
@@ -284,61 +364,68 @@ impl VectorCore {
         py: Python<'py>,
         actions: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        action::batch(actions, &mut self.actions)?;
-        let (n, d) = (self.env.num_envs(), self.env.rules().obs_dim);
-        let out = self.recycler.outputs(py, n, d);
-        // SAFETY: the arrays are C-contiguous, aligned and of these shapes (new, or
-        // checked by the recycler), and nothing else holds them, so these are the only
-        // views of their memory while the core writes; `MaybeUninit<T>` has `T`'s
-        // layout and no validity requirement.
-        let views = unsafe {
-            StepViews {
-                observations: slots2(&out.obs, n, d),
-                rewards: slots1(&out.rewards, n),
-                terminated: slots1(&out.terminated, n),
-                truncated: slots1(&out.truncated, n),
-                elevator_deg: slots1(&out.elevator_deg, n),
-                altitude_m: slots1(&out.altitude_m, n),
-                stepped: slots1(&out.stepped, n),
+        let s = self.step_parts(py, actions)?;
+        let extra: Bound<'py, PyAny> = match (s.hungry, s.ended) {
+            (None, None) => py.None().into_bound(py),
+            (hungry, ended) => {
+                let hungry = hungry.unwrap_or_else(|| PyArray1::from_vec(py, Vec::<i64>::new()));
+                (hungry, ended).into_pyobject(py)?.into_any()
             }
         };
-        let result = if n >= DETACH_FROM {
-            let (env, actions) = (&mut self.env, &self.actions);
-            py.detach(move || env.step_into(actions, views))
-        } else {
-            self.env.step_into(&self.actions, views)
+        (s.obs, s.rewards, s.terminated, s.truncated, s.info, extra).into_pyobject(py)
+    }
+
+    /// `step` for a nominal spec without SAME_STEP, whole: `(obs, rewards, terminated,
+    /// truncated, info)`, the ended episodes' metrics in `info`, and the emptied queues
+    /// refilled by the callable given to `set_refill` (called with the sub-envs, an int64
+    /// array). `F8StallVectorEnv` installs it as its instance's `step`, so that the common
+    /// step runs no Python at all.
+    fn step_whole<'py>(
+        slf: &Bound<'py, Self>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let py = slf.py();
+        let (s, refill) = {
+            let mut core = slf.borrow_mut();
+            if !core.env.started(0).map_err(env_error)? {
+                return Err(PyRuntimeError::new_err(
+                    "step() before reset(): call reset() first",
+                ));
+            }
+            let s = core.step_parts(py, actions)?;
+            let refill = core.refill.as_ref().map(|r| r.clone_ref(py));
+            (s, refill)
         };
-        let ends = result.map_err(env_error)?;
-        self.recycler.keep(&out);
-        let Outputs {
-            obs,
-            rewards,
-            terminated,
-            truncated,
-            elevator_deg,
-            altitude_m,
-            stepped,
-        } = out;
-        let info = PyDict::new(py);
-        info.set_item(pyo3::intern!(py, "elevator_deg"), &elevator_deg)?;
-        info.set_item(pyo3::intern!(py, "_elevator_deg"), &stepped)?;
-        info.set_item(pyo3::intern!(py, "altitude_m"), &altitude_m)?;
-        info.set_item(pyo3::intern!(py, "_altitude_m"), &stepped)?;
-        let extra: Bound<'py, PyAny> = if ends.endings.is_empty() && ends.hungry.is_empty() {
-            py.None().into_bound(py)
-        } else {
-            let ended: Bound<'py, PyAny> = if ends.endings.is_empty() {
-                py.None().into_bound(py)
-            } else {
-                let same_step = self.env.autoreset() == Autoreset::SameStep;
-                endings_dict(py, n, d, &ends.endings, same_step)?.into_any()
-            };
-            let hungry: Vec<i64> = ends.hungry.iter().map(|&i| i as i64).collect();
-            (PyArray1::from_vec(py, hungry), ended)
-                .into_pyobject(py)?
-                .into_any()
-        };
-        (obs, rewards, terminated, truncated, info, extra).into_pyobject(py)
+        // The core is no longer borrowed: the callable pushes states into it.
+        if let Some(hungry) = s.hungry {
+            let refill = refill.ok_or_else(|| {
+                PyRuntimeError::new_err("step_whole: no refill callable set (set_refill)")
+            })?;
+            refill.call1(py, (hungry,))?;
+        }
+        if let Some(ended) = s.ended {
+            let metrics = ended.get_item(pyo3::intern!(py, "metrics"))?;
+            if let Some(metrics) = metrics {
+                s.info.update(metrics.cast::<pyo3::types::PyMapping>()?)?;
+            }
+        }
+        (s.obs, s.rewards, s.terminated, s.truncated, s.info).into_pyobject(py)
+    }
+
+    /// The callable `step_whole` refills emptied queues with (None: none).
+    fn set_refill(&mut self, refill: Option<Py<PyAny>>) {
+        self.refill = refill;
+    }
+
+    fn __traverse__(&self, visit: PyVisit<'_>) -> Result<(), PyTraverseError> {
+        if let Some(r) = &self.refill {
+            visit.call(r)?;
+        }
+        Ok(())
+    }
+
+    fn __clear__(&mut self) {
+        self.refill = None;
     }
 
     #[getter]

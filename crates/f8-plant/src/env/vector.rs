@@ -196,6 +196,12 @@ impl VectorEnv {
         Ok(self.chunks[k].queues[j].len())
     }
 
+    /// Whether sub-env `i` has been reset at least once (else a step fails).
+    pub fn started(&self, i: usize) -> Result<bool, EnvError> {
+        let (k, j) = self.locate(i)?;
+        Ok(!self.chunks[k].fresh[j])
+    }
+
     /// Reset sub-env `i` now: to `state`, or to the next of its queue when `None`.
     /// With robustness tables a given state still takes the next entry's episode
     /// seed, as the single env draws one at every reset.

@@ -334,10 +334,20 @@ fn the_vector_env_refuses_what_it_cannot_hold_or_step() {
         EnvError::NoInitialState { index: 0 }
     );
     for i in 0..3 {
+        assert!(!v.started(i).unwrap());
         v.push_initial_states(i, &[state(20.0, 0.0, 0.0); 2])
             .unwrap();
+        assert!(!v.started(i).unwrap(), "a queued state is not a reset");
         v.reset_env(i, None).unwrap();
+        assert!(v.started(i).unwrap());
     }
+    assert!(matches!(
+        v.started(3),
+        Err(EnvError::NoSuchEnv {
+            index: 3,
+            num_envs: 3
+        })
+    ));
     assert_eq!(
         v.step(&[0.0; 2]).unwrap_err(),
         EnvError::ActionCount {
