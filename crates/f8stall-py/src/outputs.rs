@@ -13,6 +13,7 @@
 //! since those arrays are the ones reused. Two steps, not one: in
 //! `obs, ... = env.step(a)` the names still hold the previous step's outputs while the
 //! next step runs. numpy recycles its temporaries on the same test (reference count 1).
+//! Up to [`RECYCLE_UP_TO`] sub-envs: above, every step makes its outputs anew.
 
 use numpy::npyffi::flags::{
     NPY_ARRAY_ALIGNED, NPY_ARRAY_C_CONTIGUOUS, NPY_ARRAY_OWNDATA, NPY_ARRAY_WRITEABLE,
@@ -47,8 +48,15 @@ struct Held {
     info: Py<PyDict>,
 }
 
+/// Sub-envs up to which outputs are recycled: holding two steps' outputs costs about
+/// 80 bytes a sub-env (5 MB here), and above this size making them is a small part of
+/// a step.
+pub const RECYCLE_UP_TO: usize = 1 << 16;
+
 /// The outputs of the core's last two steps.
 pub struct Recycler {
+    /// Whether outputs are held and recycled at all (`RECYCLE_UP_TO`).
+    enabled: bool,
     held: [Option<Held>; 2],
     /// Which of `held` is the older step's.
     older: usize,
@@ -123,8 +131,10 @@ fn info_untouched(info: &Bound<'_, PyDict>, values: [&Bound<'_, PyAny>; 4]) -> b
 }
 
 impl Recycler {
-    pub fn new(py: Python<'_>) -> Recycler {
+    /// For a core of `num_envs` sub-envs.
+    pub fn new(py: Python<'_>, num_envs: usize) -> Recycler {
         Recycler {
+            enabled: num_envs <= RECYCLE_UP_TO,
             held: [None, None],
             older: 0,
             dtypes: [
@@ -220,6 +230,9 @@ impl Recycler {
 
     /// Keeps a step's outputs (after the step wrote them) as the newest held step's.
     pub fn keep(&mut self, out: &Outputs<'_>) {
+        if !self.enabled {
+            return;
+        }
         let slot = self.older;
         self.held[slot] = Some(Held {
             obs: out.obs.clone().unbind(),

@@ -248,7 +248,7 @@ impl VectorCore {
         Ok(VectorCore {
             env,
             actions: vec![0.0; num_envs],
-            recycler: Recycler::new(py),
+            recycler: Recycler::new(py, num_envs),
             refill: None,
         })
     }
