@@ -1,6 +1,6 @@
-//! `VectorCore`: `f8_plant::env::VectorEnv` for Python. The step's buffers are the
-//! core's own ndarray arrays, handed to numpy without a copy; the GIL is released
-//! while a large vector steps.
+//! `VectorCore`: `f8_plant::env::VectorEnv` for Python. The core writes a step's
+//! outputs straight into numpy arrays (recycled when nobody holds them: `outputs`);
+//! the GIL is released while a large vector steps.
 
 use f8_plant::env::{Autoreset, Ending, StepViews, VectorEnv};
 use f8_plant::PlantState;
