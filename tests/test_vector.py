@@ -120,6 +120,11 @@ def test_large_vector_envs_step_in_threads_and_still_match_single_envs(mode):
         actions = actions_for(rng, n)
         vobs, vrew, vterm, vtrunc, vinfo = vec.step(actions)
         info_now = vinfo["final_info"] if mode == AutoresetMode.SAME_STEP else vinfo
+        if "_cost" in info_now:
+            # Zero wherever no episode ended (the arrays are zeroed on both threads).
+            idle = ~info_now["_cost"]
+            for key in ("cost", "recovered", "recovery_time_s", "steps", "final_alpha_deg"):
+                assert not info_now[key][idle].any(), key
         for i, env in singles.items():
             if pending[i]:
                 obs, reward, done = env.reset()[0], 0.0, False

@@ -70,21 +70,45 @@ unsafe fn slots2<'a, T: numpy::Element>(
     unsafe { ArrayViewMut2::from_shape_ptr((n, d), array.data() as *mut MaybeUninit<T>) }
 }
 
-/// An N-long numpy array, zero but at the endings, where `value`. Made zeroed by numpy
-/// itself (no Rust buffer handed over, which would need a base object per array).
+/// Sub-envs from which the endings' arrays are zeroed on the pool's threads (the
+/// chunks step there from the same size).
+const ZERO_IN_PARALLEL_FROM: usize = 2048;
+
+/// An uninitialised N-long array for an endings' column.
+fn column<'py, T: numpy::Element>(py: Python<'py>, n: usize) -> Bound<'py, PyArray1<T>> {
+    // SAFETY: `endings_dict` zeroes it before anything reads it.
+    unsafe { PyArray1::<T>::new(py, n, false) }
+}
+
+/// The bytes of `array`.
+///
+/// # Safety
+/// The array was just made, is C-contiguous, and nothing else holds it while the
+/// slice lives.
+// A mutable slice from a shared borrow, as numpy's own `as_slice_mut` gives: the
+// caller's promise, not the borrow, makes it exclusive.
+#[allow(clippy::mut_from_ref)]
+unsafe fn bytes<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
+    array: &'a Bound<'_, numpy::PyArray<T, D>>,
+) -> &'a mut [MaybeUninit<u8>] {
+    use numpy::PyUntypedArrayMethods;
+    let len = array.len() * std::mem::size_of::<T>();
+    // SAFETY: as the caller promises.
+    unsafe { std::slice::from_raw_parts_mut(array.data() as *mut MaybeUninit<u8>, len) }
+}
+
+/// `array[e.index] = value(e)` for each ending, in an array zeroed already.
 fn scatter<'py, T: numpy::Element + Copy>(
-    py: Python<'py>,
-    n: usize,
+    array: Bound<'py, PyArray1<T>>,
     endings: &[Ending],
     value: impl Fn(&Ending) -> T,
-) -> Bound<'py, PyArray1<T>> {
-    let array = PyArray1::<T>::zeros(py, n, false);
-    // SAFETY: the array was made just above and nothing else holds it yet.
+) -> Bound<'py, PyAny> {
+    // SAFETY: the array was made and zeroed by `endings_dict`, and nothing else holds it.
     let slots = unsafe { array.as_slice_mut() }.expect("a new array is contiguous");
     for e in endings {
         slots[e.index] = value(e);
     }
-    array
+    array.into_any()
 }
 
 /// What ended: `{mask, metrics: {name: N-long array, "_" + name: mask}}`, the metrics
@@ -92,8 +116,10 @@ fn scatter<'py, T: numpy::Element + Copy>(
 /// `recovery_time_s` NaN where there is none); with `same_step`, also `final_obs` (N,
 /// d), `episode_return` and `episode_steps`, which only SAME_STEP's info reports.
 ///
-/// Every array is N long and zeroed, so an ending step of 4096 sub-envs writes about
-/// 300 KB here (480 KB with `same_step`): the arrays a mode does not report are not made.
+/// Every array is N long and zero but at the endings, so an ending step of 4096
+/// sub-envs zeroes about 300 KB here (480 KB with `same_step`): the arrays a mode does
+/// not report are not made, and from `ZERO_IN_PARALLEL_FROM` sub-envs the zeroing runs
+/// on the pool's threads with the GIL released.
 fn endings_dict<'py>(
     py: Python<'py>,
     n: usize,
@@ -101,42 +127,68 @@ fn endings_dict<'py>(
     endings: &[Ending],
     same_step: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mask = scatter(py, n, endings, |_| true);
+    let mask = column::<bool>(py, n);
+    let flags: [Bound<'py, PyArray1<bool>>; 2] = std::array::from_fn(|_| column(py, n));
+    let floats: [Bound<'py, PyArray1<f64>>; 8] = std::array::from_fn(|_| column(py, n));
+    let steps = column::<i64>(py, n);
+    let whole = same_step.then(|| {
+        // SAFETY: as `column`'s.
+        let obs = unsafe { PyArray2::<f32>::new(py, [n, d], false) };
+        (obs, column::<f64>(py, n), column::<i64>(py, n))
+    });
+    {
+        // SAFETY: every array was made just above, C-contiguous, and nothing else holds
+        // them; the slices end with this block, before any array is read.
+        let mut buffers = unsafe { vec![bytes(&mask), bytes(&steps)] };
+        for a in &flags {
+            buffers.push(unsafe { bytes(a) });
+        }
+        for a in &floats {
+            buffers.push(unsafe { bytes(a) });
+        }
+        if let Some((obs, ret, len)) = &whole {
+            buffers.extend(unsafe { [bytes(obs), bytes(ret), bytes(len)] });
+        }
+        if n >= ZERO_IN_PARALLEL_FROM {
+            py.detach(move || f8_plant::env::zero_all(buffers));
+        } else {
+            for b in buffers {
+                b.fill(MaybeUninit::new(0));
+            }
+        }
+    }
+    let mask = scatter(mask, endings, |_| true);
+    let [recovered, diverged] = flags;
+    let [cost, recovery, peak_alpha, above_stall, altitude_loss, peak_elevator, at_limit, final_alpha] =
+        floats;
+    let columns: [Bound<'py, PyAny>; 11] = [
+        scatter(recovered, endings, |e| e.metrics.recovered),
+        scatter(diverged, endings, |e| e.metrics.diverged),
+        scatter(cost, endings, |e| e.metrics.cost),
+        scatter(recovery, endings, |e| {
+            e.metrics.recovery_time_s.unwrap_or(f64::NAN)
+        }),
+        scatter(peak_alpha, endings, |e| e.metrics.peak_alpha_deg),
+        scatter(above_stall, endings, |e| e.metrics.time_above_stall_s),
+        scatter(altitude_loss, endings, |e| e.metrics.altitude_loss_m),
+        scatter(peak_elevator, endings, |e| e.metrics.peak_elevator_deg),
+        scatter(at_limit, endings, |e| e.metrics.time_at_elevator_limit_s),
+        scatter(steps, endings, |e| e.metrics.steps as i64),
+        scatter(final_alpha, endings, |e| e.metrics.final_alpha_deg),
+    ];
     let m = PyDict::new(py);
-    let put = |i: usize, values: Bound<'py, PyAny>| -> PyResult<()> {
+    for (i, values) in columns.into_iter().enumerate() {
         m.set_item(METRIC_NAMES[i], values)?;
-        m.set_item(MASKED_METRIC_NAMES[i], &mask)
-    };
-    let f = |g: fn(&Ending) -> f64| scatter(py, n, endings, g).into_any();
-    put(
-        0,
-        scatter(py, n, endings, |e| e.metrics.recovered).into_any(),
-    )?;
-    put(
-        1,
-        scatter(py, n, endings, |e| e.metrics.diverged).into_any(),
-    )?;
-    put(2, f(|e| e.metrics.cost))?;
-    put(3, f(|e| e.metrics.recovery_time_s.unwrap_or(f64::NAN)))?;
-    put(4, f(|e| e.metrics.peak_alpha_deg))?;
-    put(5, f(|e| e.metrics.time_above_stall_s))?;
-    put(6, f(|e| e.metrics.altitude_loss_m))?;
-    put(7, f(|e| e.metrics.peak_elevator_deg))?;
-    put(8, f(|e| e.metrics.time_at_elevator_limit_s))?;
-    put(
-        9,
-        scatter(py, n, endings, |e| e.metrics.steps as i64).into_any(),
-    )?;
-    put(10, f(|e| e.metrics.final_alpha_deg))?;
+        m.set_item(MASKED_METRIC_NAMES[i], &mask)?;
+    }
     let out = PyDict::new(py);
     out.set_item(pyo3::intern!(py, "mask"), &mask)?;
     out.set_item(pyo3::intern!(py, "metrics"), m)?;
-    if !same_step {
+    let Some((final_obs, ret, len)) = whole else {
         return Ok(out);
-    }
-    let final_obs = PyArray2::<f32>::zeros(py, [n, d], false);
+    };
     {
-        // SAFETY: the array was made just above and nothing else holds it yet.
+        // SAFETY: made and zeroed above; nothing else holds it yet.
         let rows = unsafe { final_obs.as_slice_mut() }.expect("a new array is contiguous");
         for e in endings {
             rows[e.index * d..(e.index + 1) * d].copy_from_slice(&e.final_observation[..d]);
@@ -145,11 +197,11 @@ fn endings_dict<'py>(
     out.set_item(pyo3::intern!(py, "final_obs"), final_obs)?;
     out.set_item(
         pyo3::intern!(py, "episode_return"),
-        scatter(py, n, endings, |e| e.episode_return),
+        scatter(ret, endings, |e| e.episode_return),
     )?;
     out.set_item(
         pyo3::intern!(py, "episode_steps"),
-        scatter(py, n, endings, |e| e.steps as i64),
+        scatter(len, endings, |e| e.steps as i64),
     )?;
     Ok(out)
 }

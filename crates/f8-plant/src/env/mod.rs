@@ -25,6 +25,7 @@ pub use error::{EnvError, StateError, MAX_ENVS};
 pub use fly::{
     fly_batch, fly_batch_seeded, BatchPolicy, ControllerPolicy, Flight, FlyError, PolicyInput,
 };
+pub use pool::zero_all;
 pub use rules::{Autoreset, Rules};
 pub use single::{Env, Transition};
 pub use state::initial_state;

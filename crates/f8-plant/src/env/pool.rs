@@ -218,3 +218,37 @@ where
         })
         .collect()
 }
+
+/// Zeroes `buffers` on the pool's threads, in pieces of 16 KiB: the N-long zeroed
+/// arrays of a large vector's ending step (300 KB at 4096 sub-envs), which one thread
+/// zeroing alone made the other wait for.
+pub fn zero_all(buffers: Vec<&mut [std::mem::MaybeUninit<u8>]>) {
+    const PIECE: usize = 16 * 1024;
+    let pieces: Vec<&mut [std::mem::MaybeUninit<u8>]> = buffers
+        .into_iter()
+        .flat_map(|b| b.chunks_mut(PIECE))
+        .collect();
+    run_all(pieces, |p| p.fill(std::mem::MaybeUninit::new(0)));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::MaybeUninit;
+
+    #[test]
+    fn zero_all_zeroes_every_byte_of_every_buffer() {
+        // Sizes around the 16 KiB pieces, and an empty one.
+        let sizes = [0usize, 1, 16 * 1024 - 1, 16 * 1024, 16 * 1024 + 1, 100_000];
+        let mut buffers: Vec<Vec<MaybeUninit<u8>>> = sizes
+            .iter()
+            .map(|&n| vec![MaybeUninit::new(0xAB); n])
+            .collect();
+        zero_all(buffers.iter_mut().map(|b| b.as_mut_slice()).collect());
+        for (b, &n) in buffers.iter().zip(&sizes) {
+            assert_eq!(b.len(), n);
+            // SAFETY: every byte was written (0xAB, then 0).
+            assert!(b.iter().all(|x| unsafe { x.assume_init() } == 0));
+        }
+    }
+}
