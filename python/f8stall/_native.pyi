@@ -9,6 +9,10 @@ import numpy.typing as npt
 
 from f8stall.typing import EnvelopeResult, EpisodeMetrics, ProtocolResult
 
+_Obs = npt.NDArray[np.float32]
+_Floats = npt.NDArray[np.float64]
+_Flags = npt.NDArray[np.bool_]
+
 __all__ = [
     "AdaptingController",
     "EnvCore",
@@ -143,22 +147,16 @@ class VectorCore:
     def step(
         self, actions: Any
     ) -> tuple[
-        npt.NDArray[np.float32],
-        npt.NDArray[np.float64],
-        npt.NDArray[np.bool_],
-        npt.NDArray[np.bool_],
+        _Obs,
+        _Floats,
+        _Flags,
+        _Flags,
         dict[str, npt.NDArray[Any]],
         tuple[npt.NDArray[np.int64], dict[str, Any] | None] | None,
     ]: ...
     def step_whole(
         self, actions: Any
-    ) -> tuple[
-        npt.NDArray[np.float32],
-        npt.NDArray[np.float64],
-        npt.NDArray[np.bool_],
-        npt.NDArray[np.bool_],
-        dict[str, npt.NDArray[Any]],
-    ]: ...
+    ) -> tuple[_Obs, _Floats, _Flags, _Flags, dict[str, npt.NDArray[Any]]]: ...
     def set_refill(self, refill: Callable[[npt.NDArray[np.int64]], None] | None) -> None: ...
     @property
     def num_envs(self) -> int: ...

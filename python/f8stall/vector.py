@@ -17,6 +17,10 @@ from f8stall._spec import make_spec
 from f8stall.env import F8StallEnv, check_max_episode_steps
 from f8stall.typing import EpisodeMetrics
 
+#: A step's five results, and what the core adds when queues ran empty or episodes ended.
+_Step = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]
+_Extra = tuple[np.ndarray, dict[str, Any] | None] | None
+
 
 class F8StallVectorEnv(VectorEnv):
     """``num_envs`` independent ``F8StallEnv`` plants, stepped together natively.
@@ -205,19 +209,11 @@ class F8StallVectorEnv(VectorEnv):
             raise
         if extra is None and not self._stochastic:
             return obs, rewards, terminated, truncated, info
-        return self._settle(obs, rewards, terminated, truncated, info, extra)
+        return self._settle((obs, rewards, terminated, truncated, info), extra)
 
-    def _settle(
-        self,
-        obs: np.ndarray,
-        rewards: np.ndarray,
-        terminated: np.ndarray,
-        truncated: np.ndarray,
-        info: dict[str, Any],
-        extra: tuple[np.ndarray, dict[str, Any] | None] | None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    def _settle(self, out: _Step, extra: _Extra) -> _Step:
         """The rest of a step that refilled, ended or drew plants."""
-        out = self._ended(obs, rewards, terminated, truncated, info, extra)
+        out = self._ended(out, extra)
         if not self._stochastic:
             return out
         # The new episodes' reset infos (their plants), where SyncVectorEnv puts them:
@@ -233,23 +229,16 @@ class F8StallVectorEnv(VectorEnv):
             info = self._add_info(info, {"plant": self.plant(int(i))}, int(i))
         return obs, rewards, terminated, truncated, info
 
-    def _ended(
-        self,
-        obs: np.ndarray,
-        rewards: np.ndarray,
-        terminated: np.ndarray,
-        truncated: np.ndarray,
-        info: dict[str, Any],
-        extra: tuple[np.ndarray, dict[str, Any] | None] | None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    def _ended(self, out: _Step, extra: _Extra) -> _Step:
         """Refills the emptied queues; the endings' metrics into ``info``."""
         if extra is None:
-            return obs, rewards, terminated, truncated, info
+            return out
         hungry, ended = extra
         if hungry.size:
             self._refill(hungry)
         if ended is None:
-            return obs, rewards, terminated, truncated, info
+            return out
+        obs, rewards, terminated, truncated, info = out
         elevator_deg, altitude_m, stepped = (
             info["elevator_deg"],
             info["altitude_m"],

@@ -22,31 +22,27 @@ use numpy::{Element, PyArray1, PyArray2, PyArrayDescr, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-/// One step's outputs: observations `(n, d)` float32, then the N-long rewards,
-/// terminated, truncated, elevator_deg, altitude_m and stepped, and the info dict.
-pub struct Outputs<'py> {
-    pub obs: Bound<'py, PyArray2<f32>>,
-    pub rewards: Bound<'py, PyArray1<f64>>,
-    pub terminated: Bound<'py, PyArray1<bool>>,
-    pub truncated: Bound<'py, PyArray1<bool>>,
-    pub elevator_deg: Bound<'py, PyArray1<f64>>,
-    pub altitude_m: Bound<'py, PyArray1<f64>>,
-    pub stepped: Bound<'py, PyArray1<bool>>,
+/// One step's outputs: observations `(n, d)` float32, the N-long columns and the
+/// info dict. `T` is `Bound` for the step's use, `Py` for the core's keeping.
+pub struct Set<O, F, B, D> {
+    pub obs: O,
+    /// rewards, elevator_deg, altitude_m.
+    pub floats: [F; 3],
+    /// terminated, truncated, stepped.
+    pub flags: [B; 3],
     /// `{elevator_deg, _elevator_deg: stepped, altitude_m, _altitude_m: stepped}`.
-    pub info: Bound<'py, PyDict>,
+    pub info: D,
 }
 
+pub type Outputs<'py> = Set<
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyDict>,
+>;
+
 /// The outputs of one earlier step, held by the core.
-struct Held {
-    obs: Py<PyArray2<f32>>,
-    rewards: Py<PyArray1<f64>>,
-    terminated: Py<PyArray1<bool>>,
-    truncated: Py<PyArray1<bool>>,
-    elevator_deg: Py<PyArray1<f64>>,
-    altitude_m: Py<PyArray1<f64>>,
-    stepped: Py<PyArray1<bool>>,
-    info: Py<PyDict>,
-}
+type Held = Set<Py<PyArray2<f32>>, Py<PyArray1<f64>>, Py<PyArray1<bool>>, Py<PyDict>>;
 
 /// Sub-envs up to which outputs are recycled: holding two steps' outputs costs about
 /// 80 bytes a sub-env (5 MB here), and above this size making them is a small part of
@@ -118,6 +114,15 @@ fn keys(py: Python<'_>) -> [&Bound<'_, pyo3::types::PyString>; 4] {
     ]
 }
 
+/// What the info dict maps its keys to: elevator_deg, stepped, altitude_m, stepped.
+fn info_values<'a, 'py>(
+    floats: &'a [Bound<'py, PyArray1<f64>>; 3],
+    flags: &'a [Bound<'py, PyArray1<bool>>; 3],
+) -> [&'a Bound<'py, PyAny>; 4] {
+    let stepped = flags[2].as_any();
+    [floats[1].as_any(), stepped, floats[2].as_any(), stepped]
+}
+
 /// Whether only the core holds `info` and it maps its four keys, and nothing else, to
 /// `values`.
 fn info_untouched(info: &Bound<'_, PyDict>, values: [&Bound<'_, PyAny>; 4]) -> bool {
@@ -149,61 +154,52 @@ impl Recycler {
     /// them, new ones otherwise. The arrays' contents are unspecified (the step writes
     /// every element); the info dict maps its keys to these arrays.
     pub fn outputs<'py>(&mut self, py: Python<'py>, n: usize, d: usize) -> Outputs<'py> {
-        let old = self.held[self.older].take().map(|h| {
-            (
-                h.obs.into_bound(py),
-                h.rewards.into_bound(py),
-                h.terminated.into_bound(py),
-                h.truncated.into_bound(py),
-                h.elevator_deg.into_bound(py),
-                h.altitude_m.into_bound(py),
-                h.stepped.into_bound(py),
-                h.info.into_bound(py),
-            )
+        let old = self.held[self.older].take().map(|h| Set {
+            obs: h.obs.into_bound(py),
+            floats: h.floats.map(|a| a.into_bound(py)),
+            flags: h.flags.map(|a| a.into_bound(py)),
+            info: h.info.into_bound(py),
         });
-        let (o, r, te, tr, e, a, s, info) = match old {
-            Some((o, r, te, tr, e, a, s, info)) => {
-                let values = [e.as_any(), s.as_any(), a.as_any(), s.as_any()];
-                // A dict still as made holds one reference to each info array and two
-                // to `stepped`; any other is dropped first, which frees it if only the
-                // core held it (a wrapper may add keys to a dict it then lets go).
-                let info = info_untouched(&info, values).then_some(info);
-                (
-                    Some(o),
-                    Some(r),
-                    Some(te),
-                    Some(tr),
-                    Some(e),
-                    Some(a),
-                    Some(s),
-                    info,
-                )
+        // A dict still as made holds one reference to each info array and two to
+        // `stepped`; any other is dropped here, which frees it if only the core held it
+        // (a wrapper may add keys to a dict it then lets go).
+        let (old, info) = match old {
+            Some(Set {
+                obs,
+                floats,
+                flags,
+                info,
+            }) => {
+                let info = info_untouched(&info, info_values(&floats, &flags)).then_some(info);
+                (Some((obs, floats, flags)), info)
             }
-            None => (None, None, None, None, None, None, None, None),
+            None => (None, None),
         };
-        let (in_info, twice_in_info) = if info.is_some() { (1, 2) } else { (0, 0) };
+        let in_info = isize::from(info.is_some());
+        // What the info dict holds of each column besides the core's own reference.
+        let float_refs = [0, in_info, in_info];
+        let flag_refs = [0, 0, 2 * in_info];
         let [f32_, f64_, bool_] = &self.dtypes;
+        let (o, mut fs, mut bs) = match old {
+            Some((o, fs, bs)) => (Some(o), fs.map(Some), bs.map(Some)),
+            None => (None, [None, None, None], [None, None, None]),
+        };
         // SAFETY (each `new`): an uninitialised array is only handed to the step, which
         // writes every element before anything reads it.
-        let (obs, rewards, terminated, truncated, elevator_deg, altitude_m, stepped) = unsafe {
-            (
-                reuse_or_make(o, 0, &[n, d], f32_, || PyArray2::new(py, [n, d], false)),
-                reuse_or_make(r, 0, &[n], f64_, || PyArray1::new(py, n, false)),
-                reuse_or_make(te, 0, &[n], bool_, || PyArray1::new(py, n, false)),
-                reuse_or_make(tr, 0, &[n], bool_, || PyArray1::new(py, n, false)),
-                reuse_or_make(e, in_info, &[n], f64_, || PyArray1::new(py, n, false)),
-                reuse_or_make(a, in_info, &[n], f64_, || PyArray1::new(py, n, false)),
-                reuse_or_make(s, twice_in_info, &[n], bool_, || {
-                    PyArray1::new(py, n, false)
-                }),
-            )
-        };
-        let values = [
-            elevator_deg.as_any(),
-            stepped.as_any(),
-            altitude_m.as_any(),
-            stepped.as_any(),
-        ];
+        let obs = reuse_or_make(o, 0, &[n, d], f32_, || unsafe {
+            PyArray2::new(py, [n, d], false)
+        });
+        let floats = std::array::from_fn(|i| {
+            reuse_or_make(fs[i].take(), float_refs[i], &[n], f64_, || unsafe {
+                PyArray1::new(py, n, false)
+            })
+        });
+        let flags = std::array::from_fn(|i| {
+            reuse_or_make(bs[i].take(), flag_refs[i], &[n], bool_, || unsafe {
+                PyArray1::new(py, n, false)
+            })
+        });
+        let values = info_values(&floats, &flags);
         // The old dict again only with all three of its arrays (one of them may have
         // been held where the dict was not).
         let info = match info {
@@ -216,14 +212,10 @@ impl Recycler {
                 info
             }
         };
-        Outputs {
+        Set {
             obs,
-            rewards,
-            terminated,
-            truncated,
-            elevator_deg,
-            altitude_m,
-            stepped,
+            floats,
+            flags,
             info,
         }
     }
@@ -234,14 +226,10 @@ impl Recycler {
             return;
         }
         let slot = self.older;
-        self.held[slot] = Some(Held {
+        self.held[slot] = Some(Set {
             obs: out.obs.clone().unbind(),
-            rewards: out.rewards.clone().unbind(),
-            terminated: out.terminated.clone().unbind(),
-            truncated: out.truncated.clone().unbind(),
-            elevator_deg: out.elevator_deg.clone().unbind(),
-            altitude_m: out.altitude_m.clone().unbind(),
-            stepped: out.stepped.clone().unbind(),
+            floats: out.floats.each_ref().map(|a| a.clone().unbind()),
+            flags: out.flags.each_ref().map(|a| a.clone().unbind()),
             info: out.info.clone().unbind(),
         });
         self.older = 1 - slot;

@@ -233,14 +233,16 @@ impl VectorCore {
         // views of their memory while the core writes; `MaybeUninit<T>` has `T`'s
         // layout and no validity requirement.
         let views = unsafe {
+            let [rewards, elevator_deg, altitude_m] = &out.floats;
+            let [terminated, truncated, stepped] = &out.flags;
             StepViews {
                 observations: slots2(&out.obs, n, d),
-                rewards: slots1(&out.rewards, n),
-                terminated: slots1(&out.terminated, n),
-                truncated: slots1(&out.truncated, n),
-                elevator_deg: slots1(&out.elevator_deg, n),
-                altitude_m: slots1(&out.altitude_m, n),
-                stepped: slots1(&out.stepped, n),
+                rewards: slots1(rewards, n),
+                terminated: slots1(terminated, n),
+                truncated: slots1(truncated, n),
+                elevator_deg: slots1(elevator_deg, n),
+                altitude_m: slots1(altitude_m, n),
+                stepped: slots1(stepped, n),
             }
         };
         let result = if n >= DETACH_FROM {
@@ -253,11 +255,9 @@ impl VectorCore {
         self.recycler.keep(&out);
         let Outputs {
             obs,
-            rewards,
-            terminated,
-            truncated,
+            floats: [rewards, ..],
+            flags: [terminated, truncated, _],
             info,
-            ..
         } = out;
         let ended = if ends.endings.is_empty() {
             None
