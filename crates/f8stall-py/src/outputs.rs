@@ -9,8 +9,8 @@
 //! it and returns it again. Any array the caller kept, viewed, exported or wrapped (a
 //! view or a `torch.from_numpy` tensor holds a reference) is left alone and a new one
 //! made. The info dict likewise, when only the core holds it and it still maps its
-//! four keys, and only them, to the arrays it was given: then it is returned as it is,
-//! since those arrays are the ones reused. Two steps, not one: in
+//! four keys, and only them, to the arrays it was given: it is returned again with its
+//! values set to this step's arrays. Two steps, not one: in
 //! `obs, ... = env.step(a)` the names still hold the previous step's outputs while the
 //! next step runs. numpy recycles its temporaries on the same test (reference count 1).
 //! Up to [`RECYCLE_UP_TO`] sub-envs: above, every step makes its outputs anew.
@@ -199,19 +199,13 @@ impl Recycler {
                 PyArray1::new(py, n, false)
             })
         });
-        let values = info_values(&floats, &flags);
-        // The old dict again only with all three of its arrays (one of them may have
-        // been held where the dict was not).
-        let info = match info {
-            Some(info) if info_untouched(&info, values) => info,
-            _ => {
-                let info = PyDict::new(py);
-                for (k, v) in keys(py).iter().zip(values) {
-                    info.set_item(k, v).expect("a str key into a new dict");
-                }
-                info
-            }
-        };
+        // The old dict, when kept, maps the same keys: set, its values are these arrays
+        // again (the same objects where they were reused).
+        let info = info.unwrap_or_else(|| PyDict::new(py));
+        for (k, v) in keys(py).iter().zip(info_values(&floats, &flags)) {
+            info.set_item(k, v)
+                .expect("a str key into a dict of str keys");
+        }
         Set {
             obs,
             floats,
